@@ -6,8 +6,12 @@ Columns: ``build`` is everything but the solver (polynomial algebra, Gram
 bases, sparse coefficient matching, conic data, result mapping); ``solver`` is
 the time the solver itself reports; ``overhead`` is ``(total - solver)/solver``.
 Status is the solver's own word (``AlmostSolved`` is shown as such).
-Each row is run ``--repeat`` times (rows over 5 s once) and the fastest run is
-shown, as ``timeit`` does: other load on the machine only ever adds time.
+Each row is run ``--repeat`` times (rows over 5 s once), round robin over the
+rows, and the fastest run is shown, as ``timeit`` does: other load on the
+machine only ever adds time.
+Rows marked ``elim`` turn on the elimination of private Gram entries
+(``SOSProgram(eliminate=True)``, :mod:`sosdesign.sos.eliminate`); the others
+use the defaults.
 """
 
 from __future__ import annotations
@@ -19,34 +23,40 @@ from sosdesign.sos import SOSProgram, canonical
 from sosdesign.sos.bisect import bisect_parameter
 
 
-def rosenbrock_row(n, basis, solver):
+def _tag(eliminate):
+    return ", elim" if eliminate else ""
+
+
+def rosenbrock_row(n, basis, solver, eliminate=False):
     t0 = time.perf_counter()
     problem = canonical.rosenbrock_lower_bound(n, basis=basis)
+    problem.program.eliminate = eliminate
     res = problem.program.solve(solver, raise_on_failure=False)
     total = time.perf_counter() - t0
-    return (f"Rosenbrock n={n} ({basis})", total, res.solve_time, res.objective,
-            res.solver_status, problem.program.stats()["largest_psd"])
+    return (f"Rosenbrock n={n} ({basis}{_tag(eliminate)})", total, res.solve_time,
+            res.objective, res.solver_status, problem.program.stats()["largest_psd"])
 
 
-def random_row(n, solver):
+def random_row(n, solver, eliminate=False):
     t0 = time.perf_counter()
     p = canonical.random_sos_polynomial(n, squares=5, degree=3, seed=0)
-    prog = SOSProgram(p.vars, name=f"random{n}")
+    prog = SOSProgram(p.vars, name=f"random{n}", eliminate=eliminate)
     prog.add_sos(p)
     res = prog.solve(solver, raise_on_failure=False)
     total = time.perf_counter() - t0
-    return (f"random SOS n={n} (5 squares, deg 3)", total, res.solve_time, None,
+    return (f"random SOS n={n} (5 sq, deg 3{_tag(eliminate)})", total, res.solve_time, None,
             res.solver_status, prog.stats()["largest_psd"])
 
 
-def vdp_row(solver):
+def vdp_row(solver, eliminate=False):
     t0 = time.perf_counter()
     problem = canonical.van_der_pol_roa(multiplier_half_degree=1, reference=False)
+    problem.program.eliminate = eliminate
     out = bisect_parameter(problem.program, problem.handles["gamma"], 0.0, 5.0, iterations=15,
                            solver=solver)
     total = time.perf_counter() - t0
     statuses = {s.solver_status for s in out.steps}
-    return ("Van der Pol level, 15 SDPs", total, out.solve_time, out.level,
+    return (f"Van der Pol level, 15 SDPs{_tag(eliminate)}", total, out.solve_time, out.level,
             "/".join(sorted(statuses)), problem.program.stats()["largest_psd"])
 
 
@@ -54,24 +64,27 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--solver", default="clarabel")
     ap.add_argument("--quick", action="store_true", help="skip random SOS n=6 (about 60 s)")
-    ap.add_argument("--repeat", type=int, default=7, help="runs per row; the fastest is shown")
+    ap.add_argument("--repeat", type=int, default=21, help="runs per row; the fastest is shown")
     args = ap.parse_args()
 
-    def best(fn, *a):
-        runs = [fn(*a)]
-        while len(runs) < args.repeat and runs[0][1] < 5.0:
-            runs.append(fn(*a))
-        return min(runs, key=lambda r: r[1])
+    specs = [(rosenbrock_row, (n, "newton", args.solver)) for n in (4, 6, 8)]
+    specs += [(rosenbrock_row, (n, "newton", args.solver, True)) for n in (4, 6, 8)]
+    specs += [(rosenbrock_row, (n, "full", args.solver)) for n in (4, 6, 8)]
+    specs += [(random_row, (4, args.solver, e)) for e in (False, True)]
+    if not args.quick:
+        specs += [(random_row, (6, args.solver, e)) for e in (False, True)]
+    specs += [(vdp_row, (args.solver, e)) for e in (False, True)]
 
     # Warm-up: first solver call pays for loading the extension.
     canonical.univariate_minimum().program.solve(args.solver)
-    rows = [best(rosenbrock_row, n, "newton", args.solver) for n in (4, 6, 8)]
-    rows += [best(rosenbrock_row, n, "full", args.solver) for n in (4, 6, 8)]
-    rows.append(best(random_row, 4, args.solver))
-    if not args.quick:
-        rows.append(random_row(6, args.solver))
-    rows.append(best(vdp_row, args.solver))
-    head = (f"{'problem':<36} {'psd':>4} {'build s':>9} {'solver s':>9} {'total s':>9} "
+    # Round robin over the rows (every row sees the same machine state), fastest run kept.
+    runs = [[fn(*a)] for fn, a in specs]
+    for _ in range(args.repeat - 1):
+        for k, (fn, a) in enumerate(specs):
+            if runs[k][0][1] < 5.0:
+                runs[k].append(fn(*a))
+    rows = [min(r, key=lambda row: row[1]) for r in runs]
+    head = (f"{'problem':<38} {'psd':>4} {'build s':>9} {'solver s':>9} {'total s':>9} "
             f"{'overhead':>8} {'objective':>12}  status")
     print(head)
     print("-" * len(head))
@@ -80,7 +93,7 @@ def main():
         build = total - solve
         ov = build / solve if solve > 0 else float("nan")
         objs = f"{obj:12.3e}" if obj is not None else f"{'-':>12}"
-        print(f"{name:<36} {psd:>4} {build:9.4f} {solve:9.4f} {total:9.4f} {ov:8.2f} {objs}  "
+        print(f"{name:<38} {psd:>4} {build:9.4f} {solve:9.4f} {total:9.4f} {ov:8.2f} {objs}  "
               f"{status}")
 
 

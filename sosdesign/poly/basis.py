@@ -9,6 +9,7 @@ because then ``Q_ii`` would be forced to zero and with it row ``i``.
 
 from __future__ import annotations
 
+from functools import lru_cache
 from itertools import combinations_with_replacement
 
 import numpy as np
@@ -21,7 +22,13 @@ def monomials_up_to(n: int, degree: int, min_degree: int = 0) -> np.ndarray:
     """All exponent rows in ``n`` variables with ``min_degree <= |alpha| <= degree``.
 
     Rows are in graded-lexicographic order; the count is ``C(n+d, d) - C(n+m-1, m-1)``.
+    The result is a fresh (writable) array.
     """
+    return _monomials_up_to(int(n), int(degree), int(min_degree)).copy()
+
+
+@lru_cache(maxsize=256)
+def _monomials_up_to(n: int, degree: int, min_degree: int) -> np.ndarray:
     if degree < 0 or min_degree > degree:
         return np.zeros((0, n), dtype=EXP_DTYPE)
     rows = []
@@ -101,11 +108,23 @@ def newton_basis(support, diagonal_consistency: bool = True) -> np.ndarray:
     supp = {tuple(r) for r in support.tolist()}
     pair_sums = {tuple(r) for r in (support[:, None, :] + support[None, :, :]).reshape(-1, n).tolist()} \
         if m <= 400 else set()
-    easy = np.array([tuple(2 * c) in supp or tuple(4 * c) in pair_sums for c in cand.tolist()],
+    easy = np.array([tuple(c2) in supp or tuple(c4) in pair_sums
+                     for c2, c4 in zip((2 * cand).tolist(), (4 * cand).tolist())],
                     dtype=bool).reshape(-1)
     hard = ~easy
     if hard.any():
-        hard[hard] = _in_hull(support, 2 * cand[hard])
+        # Cheap rejections (separating functionals): 2*alpha beyond the support along its own
+        # direction from the centroid, or in the degree weighted by each variable's maximum.
+        pts = 2.0 * cand[hard]
+        centre = support.mean(axis=0)
+        w = pts - centre
+        beyond = np.einsum("ij,ij->i", w, pts) > (w @ support.T).max(axis=1) + 1e-9
+        u = 1.0 / np.maximum(maxs, 1)
+        beyond |= pts @ u > (support @ u).max() + 1e-9
+        idx = np.flatnonzero(hard)
+        hard[idx[beyond]] = False
+        if hard.any():
+            hard[hard] = _in_hull(support, 2 * cand[hard])
     cand = cand[easy | hard]
     if diagonal_consistency:
         cand = _diagonal_consistent(cand, support)

@@ -31,6 +31,25 @@ def as_exps(exps, n: int | None = None) -> np.ndarray:
     return arr
 
 
+def unique_inverse(key: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``np.unique(key, return_index=True, return_inverse=True)`` for 1-D integer keys.
+
+    The same answer (sorted unique keys, the first occurrence of each, the
+    inverse) without ``np.unique``'s general machinery, which dominates on the
+    small arrays of polynomial arithmetic.
+    """
+    order = np.argsort(key, kind="stable")
+    sk = key[order]
+    new = np.empty(sk.shape[0], dtype=bool)
+    if sk.shape[0]:
+        new[0] = True
+        np.not_equal(sk[1:], sk[:-1], out=new[1:])
+    group = np.cumsum(new) - 1
+    inverse = np.empty(sk.shape[0], dtype=np.intp)
+    inverse[order] = group
+    return sk[new], order[new], inverse
+
+
 def unique_rows(exps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Unique exponent rows in graded-lexicographic order.
 
@@ -63,8 +82,8 @@ def unique_rows(exps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         key = deg.copy()
         for j in range(n):
             key = key * base + exps[:, j]
-        ukey, first, inverse = np.unique(key, return_index=True, return_inverse=True)
-        return exps[first], inverse.reshape(-1)
+        _, first, inverse = unique_inverse(key)
+        return exps[first], inverse
     # np.lexsort sorts by the last key first: total degree is the primary key.
     keys = [exps[:, j] for j in range(n - 1, -1, -1)] + [deg]
     order = np.lexsort(keys)

@@ -11,6 +11,7 @@ The module is numpy-only; conversion to and from sympy lives in
 
 from __future__ import annotations
 
+import math
 import numbers
 from collections.abc import Mapping, Sequence
 
@@ -21,8 +22,18 @@ from .monomials import EXP_DTYPE, as_exps, format_monomial, monomial_power_table
 
 def _combine(exps: np.ndarray, coefs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Merge duplicate exponent rows (summing coefficients) and drop exact zeros."""
-    if exps.shape[0] == 0:
+    m, n = exps.shape
+    if m == 0:
         return exps, coefs
+    if m <= 48:
+        # Small (most arithmetic): one pass through a dict, then graded-lex order.
+        acc: dict[tuple, float] = {}
+        for r, c in zip(map(tuple, exps.tolist()), coefs.tolist()):
+            acc[r] = acc.get(r, 0.0) + c
+        items = sorted((kv for kv in acc.items() if kv[1] != 0.0),
+                       key=lambda kv: (sum(kv[0]), kv[0]))
+        out_e = np.array([k for k, _ in items], dtype=EXP_DTYPE).reshape(len(items), n)
+        return out_e, np.array([v for _, v in items], dtype=float)
     uniq, inv = unique_rows(exps)
     summed = np.bincount(inv, weights=coefs, minlength=uniq.shape[0])
     keep = summed != 0.0
@@ -102,6 +113,25 @@ class Polynomial:
 
     def __setattr__(self, name, value):
         raise AttributeError("Polynomial is immutable")
+
+    @classmethod
+    def _make(cls, vars: tuple, exps: np.ndarray, coefs: np.ndarray) -> Polynomial:
+        """Internal constructor for results of our own arithmetic (already valid, combined)."""
+        out = object.__new__(cls)
+        exps.setflags(write=False)
+        coefs.setflags(write=False)
+        object.__setattr__(out, "vars", vars)
+        object.__setattr__(out, "exps", exps)
+        object.__setattr__(out, "coefs", coefs)
+        return out
+
+    @classmethod
+    def _merged(cls, vars: tuple, exps: np.ndarray, coefs: np.ndarray) -> Polynomial:
+        """Internal: combine duplicate rows of an arithmetic result."""
+        exps, coefs = _combine(exps, coefs)
+        if not np.isfinite(coefs).all():
+            raise ValueError("polynomial coefficients must be finite (overflow)")
+        return cls._make(vars, exps, coefs)
 
     # ------------------------------------------------------------------ constructors
     @classmethod
@@ -212,6 +242,8 @@ class Polynomial:
         return Polynomial(new, self.exps, self.coefs)
 
     def _aligned(self, other: Polynomial) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
+        if self.vars == other.vars:
+            return self.vars, self.exps, other.exps
         vars = merge_vars(self.vars, other.vars)
         return (
             vars,
@@ -227,7 +259,10 @@ class Polynomial:
         if isinstance(other, numbers.Real) or (
             isinstance(other, np.ndarray) and other.ndim == 0
         ):
-            return Polynomial.constant(float(other))
+            c = float(other)
+            if c == 0.0:
+                return Polynomial.zero(())
+            return Polynomial._make((), np.zeros((1, 0), dtype=EXP_DTYPE), np.array([c]))
         return None
 
     def __add__(self, other):
@@ -235,12 +270,13 @@ class Polynomial:
         if o is None:
             return NotImplemented
         vars, ea, eb = self._aligned(o)
-        return Polynomial(vars, np.vstack([ea, eb]), np.concatenate([self.coefs, o.coefs]))
+        return Polynomial._merged(vars, np.concatenate([ea, eb]),
+                                  np.concatenate([self.coefs, o.coefs]))
 
     __radd__ = __add__
 
     def __neg__(self):
-        return Polynomial(self.vars, self.exps, -self.coefs, _clean=True)
+        return Polynomial._make(self.vars, self.exps, -self.coefs)
 
     def __sub__(self, other):
         o = self._coerce(other)
@@ -259,7 +295,9 @@ class Polynomial:
             c = float(other)
             if c == 0.0:
                 return Polynomial.zero(self.vars)
-            return Polynomial(self.vars, self.exps, self.coefs * c, _clean=True)
+            if not math.isfinite(c):
+                raise ValueError("polynomial coefficients must be finite")
+            return Polynomial._make(self.vars, self.exps, self.coefs * c)
         if not isinstance(other, Polynomial):
             return NotImplemented
         vars, ea, eb = self._aligned(other)
@@ -267,7 +305,7 @@ class Polynomial:
             return Polynomial.zero(vars)
         exps = (ea[:, None, :] + eb[None, :, :]).reshape(ea.shape[0] * eb.shape[0], len(vars))
         coefs = np.outer(self.coefs, other.coefs).reshape(-1)
-        return Polynomial(vars, exps, coefs)
+        return Polynomial._merged(vars, exps, coefs)
 
     __rmul__ = __mul__
 
@@ -279,12 +317,14 @@ class Polynomial:
     def __pow__(self, k: int):
         if not isinstance(k, numbers.Integral) or k < 0:
             raise ValueError("polynomial powers must be non-negative integers")
-        result = Polynomial.constant(1.0, self.vars)
-        base = self
         k = int(k)
+        if k == 0:
+            return Polynomial.constant(1.0, self.vars)
+        result = None
+        base = self
         while k:
             if k & 1:
-                result = result * base
+                result = base if result is None else result * base
             k >>= 1
             if k:
                 base = base * base

@@ -27,6 +27,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..errors import InaccurateError, InfeasibleError, InputError, SolverError, UnboundedError
+from ..poly.monomials import unique_inverse
+from .eliminate import Triplets, eliminate
 from .expression import NONE, PolyExpr
 
 SQRT2 = math.sqrt(2.0)
@@ -62,8 +64,7 @@ class _AffineSparse:
     def __init__(self, rows, cols, pars, vals, shape, npar):
         nrows, ncols = shape
         key = cols.astype(np.int64) * max(nrows, 1) + rows  # column-major: CSC order
-        ukey, inv = np.unique(key, return_inverse=True)
-        inv = inv.reshape(-1)
+        ukey, _, inv = unique_inverse(key)
         nnz = ukey.shape[0]
         self.shape = shape
         self.indices = (ukey % max(nrows, 1)).astype(np.int32)
@@ -109,6 +110,8 @@ class CompiledProgram:
         self.cones = cones
         self.build_time = build_time
         self.n = program.ncols
+        self.elimination = None  # set by compile_program when rows were eliminated
+        self._b_full = b
 
     def data(self, theta: np.ndarray) -> ConicData:
         """Conic data at parameter values ``theta``."""
@@ -124,7 +127,8 @@ class CompiledProgram:
         psd = [c.size for c in self.cones if c.kind == "psd"]
         d = self._A.base
         return {
-            "variables": self.n,
+            "variables": self._A.shape[1],
+            "eliminated": self.elimination.count if self.elimination is not None else 0,
             "rows": int(sum(c.dim for c in self.cones)),
             "equality_rows": int(sum(c.dim for c in self.cones if c.kind == "zero")),
             "psd_blocks": psd,
@@ -150,15 +154,19 @@ class CompiledProgram:
         prog = self.program
         sign = -1.0 if prog.sense == "max" else 1.0
         objective = None
+        x = None
         if raw.status == "optimal":
             objective = sign * (float(data.c @ raw.x) + data.offset)
+            x = raw.x
+            if self.elimination is not None:
+                x = self.elimination.invert(x, self._b_full.dense_vector(theta), raw.s)
         result = SOSResult(
             program=prog,
             status=raw.status,
             solver=backend.name,
             solver_status=raw.solver_status,
             objective=objective,
-            x=raw.x if raw.status == "optimal" else None,
+            x=x,
             params=np.array(theta, dtype=float),
             solve_time=raw.solve_time,
             setup_time=self.build_time + (t1 - t0),
@@ -261,14 +269,29 @@ def compile_program(program) -> CompiledProgram:
         raise InputError("an expression uses a decision variable of another SOS program")
     dec = cols != NONE
     n = program.ncols
-    A = _AffineSparse(rows[dec], cols[dec], pars[dec], -vals[dec], (row, n), npar)
-    b = _AffineSparse(rows[~dec], np.zeros((~dec).sum(), np.int64), pars[~dec], vals[~dec],
-                      (row, 1), npar)
     obj = program.objective
     sign = -1.0 if program.sense == "max" else 1.0
     od = obj.cols != NONE
-    c = _AffineSparse(obj.cols[od], np.zeros(od.sum(), np.int64), obj.pars[od],
-                      sign * obj.vals[od], (n, 1), npar)
-    off = _AffineSparse(np.zeros((~od).sum(), np.int64), np.zeros((~od).sum(), np.int64),
-                        obj.pars[~od], sign * obj.vals[~od], (1, 1), npar)
-    return CompiledProgram(program, A, b, c, off, cones, time.perf_counter() - t0)
+    zero = np.zeros
+    A_t = Triplets(rows[dec], cols[dec], pars[dec], -vals[dec])
+    b_t = Triplets(rows[~dec], zero((~dec).sum(), np.int64), pars[~dec], vals[~dec])
+    c_t = Triplets(obj.cols[od].astype(np.int64), zero(od.sum(), np.int64),
+                   obj.pars[od].astype(np.int64), sign * obj.vals[od])
+    o_t = Triplets(zero((~od).sum(), np.int64), zero((~od).sum(), np.int64),
+                   obj.pars[~od].astype(np.int64), sign * obj.vals[~od])
+    b_full = _AffineSparse(b_t.rows, b_t.cols, b_t.pars, b_t.vals, (row, 1), npar)
+    shape = (row, n)
+    elimination = None
+    if program.eliminate and zrows:
+        A_t, b_t, c_t, o_t, shape, z2, elimination = eliminate(A_t, b_t, c_t, o_t, zrows,
+                                                               shape, npar)
+        cones = ([Cone("zero", z2)] if z2 else []) + cones[1:]
+    A = _AffineSparse(A_t.rows, A_t.cols, A_t.pars, A_t.vals, shape, npar)
+    b = _AffineSparse(b_t.rows, b_t.cols, b_t.pars, b_t.vals, (shape[0], 1), npar)
+    c = _AffineSparse(c_t.rows, c_t.cols, c_t.pars, c_t.vals, (shape[1], 1), npar)
+    off = _AffineSparse(o_t.rows, o_t.cols, o_t.pars, o_t.vals, (1, 1), npar)
+    compiled = CompiledProgram(program, A, b, c, off, cones, 0.0)
+    compiled.elimination = elimination
+    compiled._b_full = b_full
+    compiled.build_time = time.perf_counter() - t0
+    return compiled

@@ -22,7 +22,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import scipy.sparse as sp
 
-from ..poly.monomials import EXP_DTYPE, unique_rows
+from ..poly.monomials import EXP_DTYPE, unique_inverse, unique_rows
 from ..poly.polynomial import Polynomial, merge_vars, monomial_images, reindex_exps
 
 NONE = -1  # sentinel for "constant" (col) and "no parameter" (par)
@@ -277,7 +277,7 @@ def _canonical(exps, rows, cols, pars, vals):
     n = exps.shape[1]
     if exps.shape[0] == 0 or rows.shape[0] == 0:
         return np.zeros((0, n), dtype=EXP_DTYPE), *(np.zeros(0, np.int64),) * 3, np.zeros(0)
-    used = np.unique(rows)
+    used = unique_inverse(rows)[0]
     sub = exps[used]
     uniq, inv = unique_rows(sub)
     remap = np.empty(exps.shape[0], dtype=np.int64)
@@ -286,8 +286,8 @@ def _canonical(exps, rows, cols, pars, vals):
     ncol = int(cols.max()) + 2
     npar = int(pars.max()) + 2
     key = (rows * ncol + (cols + 1)) * npar + (pars + 1)
-    ukey, kinv = np.unique(key, return_inverse=True)
-    summed = np.bincount(kinv.reshape(-1), weights=vals, minlength=ukey.shape[0])
+    ukey, _, kinv = unique_inverse(key)
+    summed = np.bincount(kinv, weights=vals, minlength=ukey.shape[0])
     keep = summed != 0.0
     ukey = ukey[keep]
     summed = summed[keep]
@@ -296,8 +296,8 @@ def _canonical(exps, rows, cols, pars, vals):
     c = rc % ncol - 1
     r = rc // ncol
     # Drop monomials left without triplets.
-    used_rows, r_new = np.unique(r, return_inverse=True)
-    return uniq[used_rows], r_new.reshape(-1), c, p, summed
+    used_rows, _, r_new = unique_inverse(r)
+    return uniq[used_rows], r_new, c, p, summed
 
 
 def _product(a: PolyExpr, b: PolyExpr) -> PolyExpr:

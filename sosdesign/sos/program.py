@@ -102,10 +102,14 @@ class GramBlock:
                 self.vars, monos, rows, self.offset + cols, np.full(rows.shape[0], NONE), vals
             )
         i, j, monos, which = gram_pairs(self.basis)
-        vals = np.where(i == j, 1.0, 2.0)
-        cols = self.offset + np.arange(i.shape[0])
+        # Already canonical: unique sorted monomials, one triplet per entry; sort the
+        # triplets by monomial (entries ascending within one) as the canonical form has them.
+        order = np.argsort(which, kind="stable")
+        vals = np.where(i == j, 1.0, 2.0)[order]
+        cols = self.offset + order.astype(np.int64)
         return PolyExpr(
-            self.vars, monos, which, cols, np.full(i.shape[0], NONE), vals, _clean=False
+            self.vars, monos, which[order].astype(np.int64), cols, np.full(i.shape[0], NONE),
+            vals, _clean=True,
         )
 
 
@@ -174,10 +178,21 @@ class SOSProgram:
         Names of the polynomial variables (more may appear through expressions).
     name : str
         Used in messages and certificates.
+    eliminate : bool
+        Let the compiler remove every coefficient-matching row that fixes a
+        private Gram entry (:mod:`sosdesign.sos.eliminate`): the solver sees a
+        smaller problem (Rosenbrock n=4: 21 instead of 67 variables, about 25 %
+        less solver time).  Off by default: on badly scaled data the reduced
+        problem ends less accurate (a polynomial with coefficients of 1e6 gave
+        its bound to 6e-5 instead of 5e-7) and the leader region's footprint
+        bounds then fail the rigorous check; turn it on for well-scaled bound
+        and feasibility problems.
     """
 
-    def __init__(self, indeterminates: Sequence[str] = (), name: str = "sos"):
+    def __init__(self, indeterminates: Sequence[str] = (), name: str = "sos",
+                 eliminate: bool = False):
         self.name = name
+        self._eliminate = bool(eliminate)
         self.indeterminates: tuple[str, ...] = tuple(indeterminates)
         self.ncols = 0
         self.column_names: list[tuple[str, int]] = []  # (group name, count)
@@ -191,6 +206,16 @@ class SOSProgram:
         self.objective: PolyExpr = PolyExpr.lift(0.0)
         self.sense = "feasibility"
         self._names: set[str] = set()
+        self._compiled = None
+
+    @property
+    def eliminate(self) -> bool:
+        """Whether the compiler eliminates private Gram entries (see the class docstring)."""
+        return self._eliminate
+
+    @eliminate.setter
+    def eliminate(self, value: bool) -> None:
+        self._eliminate = bool(value)
         self._compiled = None
 
     # ------------------------------------------------------------------ bookkeeping

@@ -39,6 +39,7 @@ class RawSolution:
     x: np.ndarray | None
     solve_time: float
     iterations: int
+    s: np.ndarray | None = None  # the cone slacks (Gram matrices as the solver certified them)
 
 
 class ClarabelBackend:
@@ -85,7 +86,8 @@ class ClarabelBackend:
         status = self._STATUS.get(raw, "inaccurate" if raw.startswith("Almost") or raw in (
             "MaxIterations", "MaxTime", "NumericalError", "InsufficientProgress") else "error")
         x = np.asarray(sol.x, dtype=float) if status == "optimal" else None
-        return RawSolution(status, raw, x, float(sol.solve_time), int(sol.iterations))
+        slack = np.asarray(sol.s, dtype=float) if status == "optimal" else None
+        return RawSolution(status, raw, x, float(sol.solve_time), int(sol.iterations), slack)
 
 
 class SCSBackend:
@@ -128,8 +130,12 @@ class SCSBackend:
             val, "inaccurate" if val in (2, -6, -7) else "error"
         )
         x = np.asarray(sol["x"], dtype=float) if status == "optimal" else None
+        slack = None
+        if status == "optimal":
+            slack = np.empty(A.shape[0])
+            slack[perm] = np.asarray(sol["s"], dtype=float)
         solve_time = float(info.get("solve_time", (time.perf_counter() - t0) * 1e3)) / 1e3
-        return RawSolution(status, raw, x, solve_time, int(info.get("iter", 0)))
+        return RawSolution(status, raw, x, solve_time, int(info.get("iter", 0)), slack)
 
 
 class CvxpyBackend:

@@ -184,3 +184,54 @@ def test_motzkin_times_quadratic_is_sos_and_its_certificate_is_proved():
     # Without the reduction every Gram matrix is singular and the float answer is no proof.
     unreduced = canonical.motzkin_times_quadratic(zeros=False).program.solve()
     assert unreduced.success and not proved(unreduced)
+
+
+# ---------------------------------------------------------------- private-entry elimination
+@pytest.mark.parametrize("solver", ["clarabel", "scs"])
+def test_elimination_replays_the_canonical_problems(solver):
+    for problem in canonical.all_problems():
+        problem.program.eliminate = True
+        result = problem.program.solve(solver, raise_on_failure=False)
+        if problem.expected == "infeasible":
+            assert result.status == "infeasible", problem.name
+        elif not result.success:
+            assert solver != "clarabel", f"{problem.name}: {result.solver_status}"
+        elif problem.expected != "feasible":
+            assert abs(result.objective - problem.expected) <= 1e-5 * max(1, abs(problem.expected))
+
+
+def test_elimination_removes_every_coefficient_match_of_a_plain_sos_bound():
+    # p - gamma = z^T Q z: each monomial's row has a Gram entry of its own, so every
+    # equality goes (Rosenbrock n=4: 46 monomials, 66 Gram entries + gamma).
+    problem = canonical.rosenbrock_lower_bound(4)
+    problem.program.eliminate = True
+    st = problem.program.stats()
+    assert st["eliminated"] == 46 and st["equality_rows"] == 0
+    assert st["variables"] == 67 - 46
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 10_000), n=st.integers(1, 3))
+def test_eliminated_solve_gives_proved_certificates_and_the_same_bound(seed, n):
+    p = canonical.random_sos_polynomial(n, squares=n + 3, degree=2, seed=seed)
+    feasibility = SOSProgram(p.vars, eliminate=True)
+    feasibility.add_sos(p)
+    assert all(v.proved for v in feasibility.solve().check().values())
+    bounds = []
+    for eliminate in (False, True):
+        prog = SOSProgram(p.vars, eliminate=eliminate)
+        gamma = prog.new_variable("gamma")
+        prog.add_sos(p - gamma)
+        prog.maximize(gamma)
+        bounds.append(prog.solve().objective)
+    assert abs(bounds[1] - bounds[0]) <= 1e-6 * max(1.0, abs(bounds[0]))
+
+
+def test_elimination_keeps_a_level_bisection_parametric():
+    levels = []
+    for eliminate in (False, True):
+        problem = canonical.van_der_pol_roa(multiplier_half_degree=1, reference=False)
+        problem.program.eliminate = eliminate
+        out = bisect_parameter(problem.program, problem.handles["gamma"], 0.0, 5.0, iterations=15)
+        levels.append(out.level)
+    assert levels[0] == levels[1]
