@@ -34,6 +34,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
 from ..poly.monomials import unique_inverse
 from .expression import NONE
 
