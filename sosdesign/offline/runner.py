@@ -28,6 +28,7 @@ import os
 import sys
 import time
 from concurrent.futures.process import BrokenProcessPool
+from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -38,7 +39,7 @@ from sosdesign.errors import CertificateError, InputError
 
 from .job import Job, load_job
 from .registry import TaskSpec, task_kind, task_kind_path
-from .worker import execute_task, load_artifact
+from .worker import execute_task, load_artifact, single_threaded_workers
 
 __all__ = ["TaskResult", "RunReport", "run_job", "input_hash", "OK_STATUSES"]
 
@@ -352,6 +353,8 @@ def run_job(job, *, out=None, workers: int | None = None, dask: str | None = Non
     executor = None
     running: dict = {}
     suspects: list = []
+    threads = ExitStack()
+    threads.enter_context(single_threaded_workers())  # workers start inside (see there)
     try:
         while pending or running or suspects:
             progressed = False
@@ -413,6 +416,7 @@ def run_job(job, *, out=None, workers: int | None = None, dask: str | None = Non
     finally:
         if executor is not None:
             executor.close()
+        threads.close()
         if bar is not None:
             bar.close()
     if not report.executor:

@@ -14,6 +14,7 @@ import os
 import tempfile
 import time
 import traceback
+from contextlib import contextmanager
 from pathlib import Path
 
 from sosdesign.errors import (
@@ -24,9 +25,33 @@ from sosdesign.errors import (
     SosdesignError,
 )
 
-__all__ = ["execute_task", "artifact_files", "load_artifact"]
+__all__ = ["execute_task", "artifact_files", "load_artifact", "single_threaded_workers"]
 
 _THREAD_VARS = ("RAYON_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+@contextmanager
+def single_threaded_workers():
+    """Start worker processes inside this block with one BLAS / OpenMP / Rayon thread each.
+
+    Parallelism comes from the workers.  The variables must be in the
+    environment when a worker process starts: numpy's OpenBLAS reads them at
+    import, and the forkserver imports numpy before any task runs (measured:
+    without this one worker of the Elisa-3 job used 1.9 cores and two workers
+    were no faster than one).  Variables the user has set are left alone; the
+    previous environment is restored on exit.
+    """
+    saved = {var: os.environ.get(var) for var in _THREAD_VARS}
+    for var in _THREAD_VARS:
+        os.environ.setdefault(var, "1")
+    try:
+        yield
+    finally:
+        for var, value in saved.items():
+            if value is None:
+                os.environ.pop(var, None)
+            else:
+                os.environ[var] = value
 
 
 def artifact_files(artifact, name: str) -> tuple[str, str, bytes]:

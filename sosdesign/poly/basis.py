@@ -105,12 +105,20 @@ def newton_basis(support, diagonal_consistency: bool = True) -> np.ndarray:
     box = np.all((2 * cand >= mins) & (2 * cand <= maxs), axis=1)
     cand = cand[box]
     # Cheap sufficient test first: 2*alpha is a support point or the midpoint of two.
-    supp = {tuple(r) for r in support.tolist()}
-    pair_sums = {tuple(r) for r in (support[:, None, :] + support[None, :, :]).reshape(-1, n).tolist()} \
-        if m <= 400 else set()
-    easy = np.array([tuple(c2) in supp or tuple(c4) in pair_sums
-                     for c2, c4 in zip((2 * cand).tolist(), (4 * cand).tolist())],
-                    dtype=bool).reshape(-1)
+    # Integer keys are linear in the exponents (base above any entry of 4*alpha or of a
+    # pair sum), so the pair sums' keys are sums of keys.
+    base = int(max(2 * int(maxs.max(initial=0)), 4 * hi)) + 1
+    if base ** n < 2**62:
+        weights = base ** np.arange(n, dtype=np.int64)
+        skey = support @ weights
+        ckey = cand @ weights
+        easy = np.isin(2 * ckey, skey)
+        if m <= 2000:
+            easy |= np.isin(4 * ckey, (skey[:, None] + skey[None, :]).ravel())
+    else:
+        supp = {tuple(r) for r in support.tolist()}
+        easy = np.array([tuple(c2) in supp for c2 in (2 * cand).tolist()], dtype=bool)
+        easy = easy.reshape(-1)
     hard = ~easy
     if hard.any():
         # Cheap rejections (separating functionals): 2*alpha beyond the support along its own

@@ -81,6 +81,7 @@ class PolyExpr:
             [NONE if col is None else col],
             [NONE if par is None else par],
             [value],
+            _clean=value != 0.0,  # one triplet is canonical unless it is zero
         )
 
     # ------------------------------------------------------------------ inspection

@@ -245,3 +245,25 @@ def test_bad_options(tmp_path):
         run_job(job, out=tmp_path / "s", workers=-1, progress=False)
     with pytest.raises(SosdesignError, match="--dask"):
         run_job(job, out=tmp_path / "s", dask="nonsense", progress=False, force=True)
+
+
+def _environment() -> dict:
+    return dict(os.environ)
+
+
+def test_worker_processes_start_single_threaded_and_the_callers_environment_is_restored(
+        monkeypatch):
+    import multiprocessing
+
+    from sosdesign.offline.worker import single_threaded_workers
+
+    monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
+    monkeypatch.setenv("OMP_NUM_THREADS", "3")  # a user's choice is kept
+    with single_threaded_workers():
+        ctx = multiprocessing.get_context("spawn")
+        with ctx.Pool(1) as pool:
+            child = pool.apply(_environment)
+    assert child["OPENBLAS_NUM_THREADS"] == "1" and child["RAYON_NUM_THREADS"] == "1"
+    assert child["OMP_NUM_THREADS"] == "3"
+    assert "OPENBLAS_NUM_THREADS" not in os.environ
+    assert os.environ["OMP_NUM_THREADS"] == "3"
