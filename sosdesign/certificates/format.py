@@ -67,7 +67,6 @@ from __future__ import annotations
 import hashlib
 import io
 import json
-import math
 import os
 import re
 import tempfile
@@ -80,6 +79,8 @@ from types import MappingProxyType
 import numpy as np
 
 from sosdesign.errors import CertificateError, CheckFailedError
+from sosdesign.hashing import arrays_hash, document_hash, plain_json
+from sosdesign.hashing import canonical_json as _canonical_bytes
 
 __all__ = [
     "FORMAT",
@@ -136,27 +137,7 @@ class CertificateVerificationError(CertificateError, CheckFailedError):
 
 def _plain(obj, where: str):
     """Deep copy into plain JSON types (dict, list, str, int, float, bool, None)."""
-    if isinstance(obj, Mapping):
-        out = {}
-        for k, v in obj.items():
-            if not isinstance(k, str):
-                raise CertificateError(f"{where}: key {k!r} is not a string")
-            out[k] = _plain(v, f"{where}.{k}")
-        return out
-    if isinstance(obj, (list, tuple)):
-        return [_plain(v, f"{where}[{i}]") for i, v in enumerate(obj)]
-    if isinstance(obj, (bool, np.bool_)):
-        return bool(obj)
-    if obj is None or isinstance(obj, str):
-        return obj
-    if isinstance(obj, (int, np.integer)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        f = float(obj)
-        if not math.isfinite(f):
-            raise CertificateError(f"{where}: non-finite number {f} cannot be stored")
-        return f
-    raise CertificateError(f"{where}: value of type {type(obj).__name__} cannot be stored in JSON")
+    return plain_json(obj, where, CertificateError)
 
 
 def _freeze(obj):
@@ -178,8 +159,7 @@ def thaw(obj):
 
 def canonical_json(doc) -> bytes:
     """Canonical JSON bytes: sorted keys, compact separators, ASCII, no NaN."""
-    return json.dumps(thaw(doc), sort_keys=True, separators=(",", ":"), ensure_ascii=True,
-                      allow_nan=False).encode("ascii")
+    return _canonical_bytes(thaw(doc))
 
 
 def sha256_json(doc) -> str:
@@ -187,31 +167,8 @@ def sha256_json(doc) -> str:
     return hashlib.sha256(canonical_json(doc)).hexdigest()
 
 
-def _update_arrays(h, arrays: Mapping[str, np.ndarray]) -> None:
-    for name in sorted(arrays):
-        a = np.ascontiguousarray(arrays[name])
-        head = json.dumps([name, a.dtype.str, list(a.shape)]).encode("ascii")
-        h.update(len(head).to_bytes(8, "little"))
-        h.update(head)
-        data = a.tobytes()
-        h.update(len(data).to_bytes(8, "little"))
-        h.update(data)
-
-
-def arrays_hash(arrays: Mapping[str, np.ndarray]) -> str:
-    """SHA-256 over every array's name, dtype, shape and bytes (sorted by name)."""
-    h = hashlib.sha256()
-    _update_arrays(h, arrays)
-    return h.hexdigest()
-
-
 def _doc_hash(body: dict, arrays: Mapping[str, np.ndarray]) -> str:
-    h = hashlib.sha256()
-    c = canonical_json(body)
-    h.update(len(c).to_bytes(8, "little"))
-    h.update(c)
-    _update_arrays(h, arrays)
-    return h.hexdigest()
+    return document_hash(thaw(body), arrays)
 
 
 # ----------------------------------------------------------------------------------

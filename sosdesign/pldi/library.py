@@ -19,7 +19,6 @@ JSON (sorted keys, compact separators, the hash field removed) and every array
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import os
@@ -33,6 +32,7 @@ from types import MappingProxyType
 import numpy as np
 
 from sosdesign.errors import CertificateError, InputError
+from sosdesign.hashing import document_hash, plain_json
 
 __all__ = [
     "WindowKey",
@@ -256,20 +256,7 @@ class PLDIWindow:
 
 def _jsonable(obj):
     """Deep-copy ``obj`` into plain JSON types (tuples -> lists); refuse anything else."""
-    if isinstance(obj, Mapping):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, (bool, str)) or obj is None:
-        return obj
-    if isinstance(obj, (int, np.integer)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        f = float(obj)
-        if not math.isfinite(f):
-            raise InputError(f"meta: non-finite number {f} cannot be stored")
-        return f
-    raise InputError(f"meta: value of type {type(obj).__name__} cannot be stored in JSON")
+    return plain_json(obj, "meta", InputError)
 
 
 @dataclass(frozen=True, eq=False)
@@ -358,26 +345,8 @@ class VertexLibrary:
 
 
 # -- hashing and files ---------------------------------------------------------------------
-def _canonical(doc: dict) -> bytes:
-    return json.dumps(doc, sort_keys=True, separators=(",", ":"), ensure_ascii=True,
-                      allow_nan=False).encode("ascii")
-
-
 def _hash(doc: dict, arrays: Mapping[str, np.ndarray]) -> str:
-    body = {k: v for k, v in doc.items() if k != "sha256"}
-    h = hashlib.sha256()
-    c = _canonical(body)
-    h.update(len(c).to_bytes(8, "little"))
-    h.update(c)
-    for name in sorted(arrays):
-        a = np.ascontiguousarray(arrays[name])
-        head = json.dumps([name, a.dtype.str, list(a.shape)]).encode("ascii")
-        h.update(len(head).to_bytes(8, "little"))
-        h.update(head)
-        data = a.tobytes()
-        h.update(len(data).to_bytes(8, "little"))
-        h.update(data)
-    return h.hexdigest()
+    return document_hash({k: v for k, v in doc.items() if k != "sha256"}, arrays)
 
 
 def _document(lib: VertexLibrary) -> tuple[dict, dict]:

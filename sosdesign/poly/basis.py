@@ -111,10 +111,10 @@ def newton_basis(support, diagonal_consistency: bool = True) -> np.ndarray:
     if base ** n < 2**62:
         weights = base ** np.arange(n, dtype=np.int64)
         skey = support @ weights
-        ckey = cand @ weights
-        easy = np.isin(2 * ckey, skey)
-        if m <= 2000:
-            easy |= np.isin(4 * ckey, (skey[:, None] + skey[None, :]).ravel())
+        supp = set(skey.tolist())
+        pair_sums = set((skey[:, None] + skey[None, :]).ravel().tolist()) if m <= 2000 else set()
+        easy = np.array([2 * c in supp or 4 * c in pair_sums for c in (cand @ weights).tolist()],
+                        dtype=bool).reshape(-1)
     else:
         supp = {tuple(r) for r in support.tolist()}
         easy = np.array([tuple(c2) in supp for c2 in (2 * cand).tolist()], dtype=bool)
@@ -140,18 +140,45 @@ def newton_basis(support, diagonal_consistency: bool = True) -> np.ndarray:
 
 
 def _diagonal_consistent(basis: np.ndarray, support: np.ndarray) -> np.ndarray:
-    supp = {tuple(r) for r in support.tolist()}
-    current = basis
+    n = basis.shape[1]
+    base = int(max(support.max(initial=0), 2 * basis.max(initial=0))) + 1
+    if base ** n < 2**62:  # integer keys, linear in the exponents
+        weights = base ** np.arange(n, dtype=np.int64)
+        supp = set((support @ weights).tolist())
+        key = basis @ weights
+    else:
+        supp = {tuple(r) for r in support.tolist()}
+        key = None
+    current = np.arange(basis.shape[0])
     while current.shape[0]:
         k = current.shape[0]
-        i, j = np.triu_indices(k, 1)
-        cross = {tuple(r) for r in (current[i] + current[j]).tolist()}
-        squares = [tuple(r) for r in (2 * current).tolist()]
-        keep = np.array([sq in supp or sq in cross for sq in squares])
+        i, j = _triu(k, 1)
+        if key is not None:
+            kc = key[current]
+            cross = set((kc[i] + kc[j]).tolist())
+            squares = (2 * kc).tolist()
+        else:
+            b = basis[current]
+            cross = {tuple(r) for r in (b[i] + b[j]).tolist()}
+            squares = [tuple(r) for r in (2 * b).tolist()]
+        keep = np.array([sq in supp or sq in cross for sq in squares], dtype=bool)
         if keep.all():
             break
         current = current[keep]
-    return current
+    return basis[current]
+
+
+@lru_cache(maxsize=128)
+def _triu_cached(k: int, offset: int) -> tuple[np.ndarray, np.ndarray]:
+    i, j = np.triu_indices(k, offset)
+    i.setflags(write=False)
+    j.setflags(write=False)
+    return i, j
+
+
+def _triu(k: int, offset: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """``np.triu_indices(k, offset)``, cached (read-only arrays)."""
+    return _triu_cached(int(k), int(offset))
 
 
 def gram_pairs(basis: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -164,7 +191,7 @@ def gram_pairs(basis: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, n
     which : index into ``monos`` for every pair
     """
     k = basis.shape[0]
-    i, j = np.triu_indices(k)
+    i, j = _triu(k)
     prod = basis[i] + basis[j]
     monos, which = unique_rows(prod)
     return i, j, monos, which
