@@ -75,7 +75,8 @@ place.  Two backends, each through its own API:
   warm-started and polished.  On this problem family it needs thousands of
   iterations (the vertex predictions are nearly identical, so their
   constraints are nearly parallel, and the heading moves the positions only
-  through ``Ts v``), hence 10-100x slower; kept for comparison.
+  through ``Ts v``), hence 10-100x slower; kept for comparison and imported
+  only when chosen, so the runtime loads one solver (Clarabel).
 
 A returned solution is re-checked against every constraint by rolling the
 vertex models out from the returned inputs (:func:`check_solution`);
@@ -92,8 +93,10 @@ from dataclasses import dataclass, field
 
 import clarabel
 import numpy as np
-import osqp
 import scipy.sparse as sp
+
+# Forward-Euler unicycle step (4.17) on (..., 3) states and (..., 2) inputs: the prediction model.
+from sosdesign.models.unicycle_step import unicycle_euler_step as unicycle_euler
 
 __all__ = [
     "FollowerProblem",
@@ -112,18 +115,6 @@ INF = np.inf
 
 
 # --------------------------------------------------------------------------- model helpers
-
-
-def unicycle_euler(x, u, Ts: float) -> np.ndarray:
-    """Forward-Euler unicycle step (4.17): ``x + Ts (v cos th, v sin th, omega)``.
-
-    Works on (..., 3) states and (..., 2) inputs.
-    """
-    x = np.asarray(x, dtype=float)
-    u = np.asarray(u, dtype=float)
-    th = x[..., 2]
-    dx = np.stack([u[..., 0] * np.cos(th), u[..., 0] * np.sin(th), u[..., 1]], axis=-1)
-    return x + Ts * dx
 
 
 def unicycle_window_vertices(theta_interval, v_interval, Ts: float
@@ -855,6 +846,8 @@ class FollowerQP:
         Ax = entries[self._perm]
         if self._solver is None:
             A = sp.csc_matrix((Ax, self._A_indices, self._A_indptr), shape=(self.m, self.n))
+            import osqp  # comparison backend only: imported when chosen
+
             self._solver = osqp.OSQP()
             self._solver.setup(P=self._P(), q=q, A=A, l=l, u=u, **self.settings)
         else:

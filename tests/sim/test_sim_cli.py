@@ -105,7 +105,8 @@ def test_bad_noise_option_exit_2(tmp_path):
 
 
 def test_runtime_and_simulator_stay_light():
-    """No cvxpy, sympy or offline layer, even after running a few simulated steps."""
+    """No cvxpy, sympy, offline layer or second solver (only Clarabel), even after running a
+    few simulated steps."""
     code = textwrap.dedent(f"""
         import sys
         sys.path.insert(0, {str(ROOT / 'tests' / 'sim')!r})
@@ -114,7 +115,7 @@ def test_runtime_and_simulator_stay_light():
         import sosdesign.runtime.follower_condensed, sosdesign.runtime.follower_chain
         import simkit
         simkit.run(simkit.small(duration=2.0))
-        bad = [m for m in sys.modules if m.split('.')[0] in ('cvxpy', 'sympy')
+        bad = [m for m in sys.modules if m.split('.')[0] in ('cvxpy', 'sympy', 'osqp', 'scs')
                or m.startswith(('sosdesign.sos', 'sosdesign.synthesis', 'sosdesign.recast',
                                 'sosdesign.pldi.jacobians', 'sosdesign.offline'))]
         print(bad)
