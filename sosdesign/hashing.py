@@ -21,7 +21,8 @@ from collections.abc import Mapping
 
 import numpy as np
 
-__all__ = ["arrays_hash", "canonical_json", "document_hash", "plain_json", "update_arrays"]
+__all__ = ["arrays_hash", "canonical_json", "document_hash", "plain_json", "update_array",
+           "update_arrays"]
 
 
 def plain_json(obj, where: str, error: type[Exception]):
@@ -59,16 +60,21 @@ def canonical_json(doc) -> bytes:
                       allow_nan=False).encode("ascii")
 
 
+def update_array(h, name: str, a: np.ndarray) -> None:
+    """Feed one named array into hash ``h``: name, dtype and shape, then its bytes."""
+    a = np.ascontiguousarray(a)
+    head = json.dumps([name, a.dtype.str, list(a.shape)]).encode("ascii")
+    h.update(len(head).to_bytes(8, "little"))
+    h.update(head)
+    data = a.tobytes()
+    h.update(len(data).to_bytes(8, "little"))
+    h.update(data)
+
+
 def update_arrays(h, arrays: Mapping[str, np.ndarray]) -> None:
-    """Feed every array (sorted by name) into hash ``h``: name, dtype, shape, bytes."""
+    """Feed every array (sorted by name) into hash ``h`` (:func:`update_array`)."""
     for name in sorted(arrays):
-        a = np.ascontiguousarray(arrays[name])
-        head = json.dumps([name, a.dtype.str, list(a.shape)]).encode("ascii")
-        h.update(len(head).to_bytes(8, "little"))
-        h.update(head)
-        data = a.tobytes()
-        h.update(len(data).to_bytes(8, "little"))
-        h.update(data)
+        update_array(h, name, arrays[name])
 
 
 def arrays_hash(arrays: Mapping[str, np.ndarray]) -> str:

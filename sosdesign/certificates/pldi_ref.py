@@ -18,13 +18,13 @@ numpy + scipy + :mod:`sosdesign.pldi.library` (numpy only) + :mod:`sosdesign.pld
 from __future__ import annotations
 
 import hashlib
-import json
 import math
 from pathlib import Path
 
 import numpy as np
 
 from sosdesign.errors import CertificateError, InputError
+from sosdesign.hashing import update_array
 from sosdesign.pldi.library import PLDIWindow, VertexLibrary, load_library
 
 from .format import canonical_json
@@ -63,14 +63,8 @@ def window_hash(w: PLDIWindow) -> str:
     c = canonical_json(doc)
     h.update(len(c).to_bytes(8, "little"))
     h.update(c)
-    for name in _WINDOW_ARRAYS:
-        a = np.ascontiguousarray(getattr(w, name), dtype="<f8")
-        head = json.dumps([name, a.dtype.str, list(a.shape)]).encode("ascii")
-        h.update(len(head).to_bytes(8, "little"))
-        h.update(head)
-        data = a.tobytes()
-        h.update(len(data).to_bytes(8, "little"))
-        h.update(data)
+    for name in _WINDOW_ARRAYS:  # in this order (not sorted): stored hashes depend on it
+        update_array(h, name, np.asarray(getattr(w, name), dtype="<f8"))
     return h.hexdigest()
 
 
