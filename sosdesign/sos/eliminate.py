@@ -8,22 +8,33 @@ Such a row fixes that entry as an affine function of the others::
     x_j = (b_r - sum_(m != j) A_rm x_m) / A_rj
 
 so the row and the column can both be removed from the conic problem and
-``x_j`` substituted into the rows (PSD, nonnegative), the objective and the
-offset where it appears.  This is Gaussian elimination restricted to pivots
-that create no fill-in between equality rows, so it stays sparse: the fill is
-(entries of column ``j`` outside row ``r``) x (entries of row ``r``), one PSD
-row times one monomial's Gram pairs for a plain SOS constraint.
+``x_j`` substituted into the rows (PSD, nonnegative) where it appears.  This
+is Gaussian elimination restricted to pivots that create no fill-in between
+equality rows, so it stays sparse: the fill is (entries of column ``j``
+outside row ``r``) x (entries of row ``r``), one PSD row times one
+monomial's Gram pairs for a plain SOS constraint.
 
 The solver then sees fewer variables and rows (Rosenbrock n=4: 67 x 112 ->
-21 x 66) and every eliminated equality holds to rounding after
-:meth:`Elimination.invert`, which the rigorous checker likes.
+21 x 66).  :meth:`Elimination.invert` reads an eliminated Gram entry back
+from the PSD slack the solver returned (so the Gram matrix is exactly the one
+the solver kept in the cone, as without the reduction) and any other
+eliminated variable from its equality.
 
-Pivots are chosen so that the reduced data stay affine in the parameters with
-the same fixed pattern: the pivot row's ``A`` entries and the whole pivot
-column (``A`` and ``c``) must be parameter-free (the row's right-hand side
-``b_r`` may depend on parameters); per row, the entry of largest magnitude
-among the private ones is taken, and only if it is at least
-:data:`PIVOT_RATIO` of the row's largest entry.
+Pivot rules:
+
+* the pivot row's ``A`` entries and the whole pivot column must be
+  parameter-free (the row's right-hand side ``b_r`` may depend on
+  parameters), so the reduced data stay affine in the parameters with a
+  fixed pattern and a bisection still compiles once;
+* a variable of the objective is never eliminated: the objective would move
+  into an offset the solver does not see, and its relative duality-gap test
+  would be taken on a different, possibly much larger, number (measured: a
+  bound whose polynomial has coefficients of 1e6 ended 6e-5 off instead of
+  1e-8);
+* per row, the private entry of largest magnitude is taken, and only if it
+  is at least :data:`PIVOT_RATIO` of the row's largest entry;
+* one variable always remains, so the solver (not this code) decides
+  feasibility.
 
 ``apply`` is :func:`eliminate`, ``invert`` is :meth:`Elimination.invert`,
 as in cvxpy's reductions.
@@ -127,7 +138,10 @@ def _select_pivots(A: Triplets, zrows: int, ncols: int, c: Triplets):
     const = A.pars == NONE
     bad_cols = np.zeros(ncols, dtype=bool)
     bad_cols[A.cols[~const]] = True
-    bad_cols[c.rows[c.pars != NONE]] = True  # c is a column vector: its "rows" are columns
+    # Objective variables stay: substituting them would move the objective into an offset
+    # the solver does not see, and its relative gap test would then be taken on a
+    # different (possibly much larger) number.  (c is a column: its "rows" are columns.)
+    bad_cols[c.rows] = True
     bad_rows = np.zeros(zrows, dtype=bool)
     bad_rows[A.rows[(~const) & (A.rows < zrows)]] = True
     zc = const & (A.rows < zrows)
@@ -208,16 +222,9 @@ def eliminate(A: Triplets, b: Triplets, c: Triplets, offset: Triplets, zrows: in
     b_fill = Triplets(e_row[li], np.zeros(li.shape[0], i64), bp_par[bj], -e_f[li] * bp_val[bj])
     b2 = Triplets.concat([b_keep, b_fill])
     b2 = Triplets(new_row[b2.rows], b2.cols, b2.pars, b2.vals)
-    # c' = c_rest - R^T D^-1 c_J ;  offset' = offset + c_J^T D^-1 b_P  (c_J is constant)
-    cmask = is_pcol[c.rows]
-    w = np.bincount(k_of_col[c.rows[cmask]], weights=c.vals[cmask], minlength=npiv) * inv_d
-    c_keep = c.take(~cmask)
-    c_fill = Triplets(r_col, np.zeros(r_col.shape[0], i64), np.full(r_col.shape[0], NONE, i64),
-                      -w[r_k] * r_val)
-    c2 = Triplets.concat([c_keep, c_fill])
-    c2 = Triplets(new_col[c2.rows], c2.cols, c2.pars, c2.vals)
-    zeros_b = np.zeros(bp_k.shape[0], i64)
-    off2 = Triplets.concat([offset, Triplets(zeros_b, zeros_b, bp_par, w[bp_k] * bp_val)])
+    # Pivots never carry objective terms (see _select_pivots): c only loses those columns.
+    c2 = Triplets(new_col[c.rows], c.cols, c.pars, c.vals)
+    off2 = offset
 
     # Pivot columns whose only other entry is a pure PSD row ``s_i = a x_j`` (a Gram entry).
     row_nnz = np.bincount(A.rows, minlength=nrows)

@@ -182,11 +182,12 @@ class SOSProgram:
         Let the compiler remove every coefficient-matching row that fixes a
         private Gram entry (:mod:`sosdesign.sos.eliminate`): the solver sees a
         smaller problem (Rosenbrock n=4: 21 instead of 67 variables, about 25 %
-        less solver time).  Off by default: on badly scaled data the reduced
-        problem ends less accurate (a polynomial with coefficients of 1e6 gave
-        its bound to 6e-5 instead of 5e-7) and the leader region's footprint
-        bounds then fail the rigorous check; turn it on for well-scaled bound
-        and feasibility problems.
+        less solver time) and bounds come out as accurate or more (a bound of a
+        polynomial with coefficients of 1e6: 1e-8 off instead of 5e-7).  Off by
+        default because on some degenerate programs Clarabel converges worse
+        in the reduced form (measured: the leader-region K-step SDPs end
+        ``AlmostSolved`` where the full form ends ``Solved``); turn it on for
+        bound and feasibility problems and compare.
     """
 
     def __init__(self, indeterminates: Sequence[str] = (), name: str = "sos",

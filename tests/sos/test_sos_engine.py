@@ -1,5 +1,7 @@
 """Known facts about SOS programs, solved by the engine and proved by the rigorous checker."""
 
+import itertools
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -153,8 +155,8 @@ def test_change_of_units_gives_the_same_answer():
     (x,) = Polynomial.variables("x")
     p_m = (x - 0.25) ** 2 * 1e6 + 3  # in metres, scaled so that values agree
     p_mm = p_m.scale_vars({"x": 1e-3})
-    for p in (p_m, p_mm):
-        prog = SOSProgram(("x",))
+    for p, eliminate in itertools.product((p_m, p_mm), (False, True)):
+        prog = SOSProgram(("x",), eliminate=eliminate)
         g = prog.new_variable("g")
         prog.add_sos(p - g)
         prog.maximize(g)
