@@ -94,6 +94,8 @@ BUILTIN_TASK_KINDS: dict[str, str] = {
     # the leader PI regions (SPEC 6): the builder module is added by the leader synthesis;
     # until it exists, a job using this kind is refused with a clear message
     "leader_region": "sosdesign.synthesis.leader:TASK",
+    # the leader region of the 5-state torque model (issue 4, part 2)
+    "torque_region": "sosdesign.synthesis.leader_torque:TASK",
 }
 _EXTRA: dict[str, str] = {}
 _CACHE: dict[str, TaskKind] = {}
