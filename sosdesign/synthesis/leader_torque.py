@@ -89,6 +89,8 @@ checked by ``sosdesign verify certificates/elisa3/torque_d040_l095.json``:
 * **Falsification** (10,000 states of ``Ξ``, half on the boundary, all
   headings, RK4 of the torque ODE): max ``W(x⁺)`` = 0.923, max
   ``W(x⁺)/(λW(x))`` = 0.972, max torque 3.4e-5 N m.
+* With ``λ = 0.97`` (same pipeline, not committed) the discs at rest are 0.108 m
+  (look-ahead) and 0.069 m (centre), in 48 s.
 * Not done: a non-quadratic ``W`` or a nonlinear ``K`` (the quadratic / linear
   pair is at a local optimum of the alternation); the runtime does not use
   this kind (it commands velocities).

@@ -44,7 +44,7 @@ def test_the_committed_torque_certificate_is_proved(cert):
     assert not failed, failed
     checked = {r.check for r in rows if r.passed}
     assert {"sos contraction", "torque limits", "model: exact step vs RK4",
-            "inscribed lookahead", "inscribed centre"} <= checked
+            "W positive definite", "inscribed lookahead", "inscribed centre"} <= checked
     assert sum(r.check.startswith("sos limit.") for r in rows if r.passed) == 8
 
 

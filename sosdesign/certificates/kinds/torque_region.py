@@ -70,12 +70,14 @@ costs a round ``W`` nothing to first order.
 Verification (numpy + :mod:`fractions`, no solver): the nominal map and the
 bounds are rebuilt in exact rationals from the stored model constants; every
 SOS identity (contraction with the S-procedure multipliers ``σ0`` on
-``1 − W`` and constants ``τ_i >= 0`` on the eleven remainder bounds, eight limit constraints) is
-rebuilt from the stored ``W``, ``K``, multipliers and Gram matrices and proved
+``1 − W`` and constants ``τ_i >= 0`` on the eleven remainder bounds; eight
+limit constraints) is rebuilt from the stored ``W``, ``K``, multipliers and
+Gram matrices and proved
 with :func:`~sosdesign.certificates.kinds.leader_region.exact_sos_check`; the
 torque bound and the two inscribed discs (3x3 S-lemma matrices) are checked
-exactly; the model row compares the map at the witness unknowns with an RK4
-integration of the torque ODE and checks every bound numerically.
+exactly, and so is ``W ≻ 0``; the model row compares the map at the witness
+unknowns with an RK4 integration of the torque ODE and checks every bound
+numerically.
 Falsification samples ``Ξ`` (half on its boundary, all headings), computes the
 torques, and steps the TRUE plant (RK4 of the ODE with the torques held).
 """
@@ -515,6 +517,12 @@ class TorqueRegionKind(KindBase):
         rows.append(self._consistency_row(cert, parts))
         ok, why = model_check(parts.model)
         rows.append(CheckRow("model: exact step vs RK4", ok, None, why, "integrity"))
+        P = parts.P
+        ok, margin, why = exact_psd([[P[i][j] - (Fraction(1, 10**9) if i == j else 0)
+                                      for j in range(4)] for i in range(4)])
+        rows.append(CheckRow("W positive definite", ok, margin if ok else None,
+                             f"W - 1e-9 |z|^2 >= 0 (so Xi is a bounded ellipsoid and its core "
+                             f"the equilibrium); {why}"))
         mdl = parts.model
         tb = mdl.torque_bound()
         tmax = exact(mdl.torque_max)
