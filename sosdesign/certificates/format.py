@@ -98,6 +98,7 @@ __all__ = [
     "arrays_hash",
     "thaw",
     "is_certificate_document",
+    "sos_constraint_arrays",
 ]
 
 FORMAT = "sosdesign-certificate"
@@ -133,6 +134,28 @@ class CertificateVerificationError(CertificateError, CheckFailedError):
 # ----------------------------------------------------------------------------------
 # JSON normalisation and hashing
 # ----------------------------------------------------------------------------------
+
+
+def sos_constraint_arrays(name: str, part: Mapping) -> tuple[dict, dict]:
+    """The arrays of one stored SOS constraint and the references its JSON entry holds.
+
+    ``part`` has ``basis`` and ``gram`` (the constraint's own Gram block),
+    ``sos`` (role -> ``(basis, gram)`` of each SOS multiplier) and optionally
+    ``free`` (role -> ``(exps, coefs)`` of each free multiplier).  Arrays are
+    named ``NAME.basis``, ``NAME.gram``, ``NAME.ROLE.basis``... and the
+    references map ``basis``, ``gram``, ``ROLE.basis``... to those names.
+    """
+    arrays = {f"{name}.basis": part["basis"], f"{name}.gram": part["gram"]}
+    refs = {"basis": f"{name}.basis", "gram": f"{name}.gram"}
+    for role, (B, S) in part["sos"].items():
+        for what, value in (("basis", B), ("gram", S)):
+            arrays[f"{name}.{role}.{what}"] = value
+            refs[f"{role}.{what}"] = f"{name}.{role}.{what}"
+    for role, (E, C) in part.get("free", {}).items():
+        for what, value in (("exps", E), ("coefs", C)):
+            arrays[f"{name}.{role}.{what}"] = value
+            refs[f"{role}.{what}"] = f"{name}.{role}.{what}"
+    return arrays, refs
 
 
 def _plain(obj, where: str):

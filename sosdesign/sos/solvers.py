@@ -12,7 +12,9 @@ Each back-end takes :class:`~sosdesign.sos.conic.ConicData` and returns a
     ``MaxIterations``, ``NumericalError``, ``InsufficientProgress``, SCS's
     ``solved_inaccurate``...): never an answer;
 ``"error"``
-    anything else.
+    anything else, including a solver that crashed (Clarabel's Rust panics
+    arrive as pyo3's ``PanicException``, a ``BaseException``; they are caught
+    and reported as ``SolverError`` / an unsuccessful result).
 
 ``solver_status`` keeps the solver's own word for reports.
 """
@@ -80,8 +82,15 @@ class ClarabelBackend:
             setattr(s, key, value)
         n = data.n
         P = sp.csc_matrix((n, n))
-        solver = clarabel.DefaultSolver(P, data.c, data.A, data.b, cones, s)
-        sol = solver.solve()
+        try:
+            solver = clarabel.DefaultSolver(P, data.c, data.A, data.b, cones, s)
+            sol = solver.solve()
+        except (KeyboardInterrupt, SystemExit, GeneratorExit):
+            raise
+        except BaseException as exc:  # noqa: BLE001 - a Rust panic is pyo3's PanicException
+            # Clarabel panics on some badly conditioned data: a solver failure ("error"),
+            # reported like any other, never an answer and never an uncaught BaseException.
+            return RawSolution("error", f"panic: {exc}".splitlines()[0][:200], None, 0.0, 0)
         raw = str(sol.status)
         status = self._STATUS.get(raw, "inaccurate" if raw.startswith("Almost") or raw in (
             "MaxIterations", "MaxTime", "NumericalError", "InsufficientProgress") else "error")

@@ -732,6 +732,7 @@ def leader_certificate(spec, model, W, Kv, Kw, parts, *, footprint_radius, inscr
     """Assemble a ``leader_region`` :class:`~sosdesign.certificates.Certificate`."""
     from sosdesign import __version__
     from sosdesign.certificates import Certificate
+    from sosdesign.certificates.format import sos_constraint_arrays
     from sosdesign.certificates.kinds.leader_region import (
         REQUIRED_CONSTRAINTS,
         world_polynomials,
@@ -756,20 +757,8 @@ def leader_certificate(spec, model, W, Kv, Kw, parts, *, footprint_radius, inscr
         put_poly(key, p, WORLD_VARS)
     constraints = []
     for name, typ, recipe in REQUIRED_CONSTRAINTS:
-        p = parts[name]
-        refs = {"basis": f"{name}.basis", "gram": f"{name}.gram"}
-        arrays[f"{name}.basis"] = p["basis"]
-        arrays[f"{name}.gram"] = p["gram"]
-        for role, (B, S) in p["sos"].items():
-            arrays[f"{name}.{role}.basis"] = B
-            arrays[f"{name}.{role}.gram"] = S
-            refs[f"{role}.basis"] = f"{name}.{role}.basis"
-            refs[f"{role}.gram"] = f"{name}.{role}.gram"
-        for role, (E, C) in p["free"].items():
-            arrays[f"{name}.{role}.exps"] = E
-            arrays[f"{name}.{role}.coefs"] = C
-            refs[f"{role}.exps"] = f"{name}.{role}.exps"
-            refs[f"{role}.coefs"] = f"{name}.{role}.coefs"
+        part_arrays, refs = sos_constraint_arrays(name, parts[name])
+        arrays.update(part_arrays)
         params: dict = {}
         if recipe == "leader.input":
             which, sign = name.split(".")[1], (1 if name.endswith("upper") else -1)

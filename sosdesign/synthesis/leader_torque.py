@@ -398,14 +398,9 @@ def _sdp_size(prog) -> dict:
 
 
 def _solve(prog, solver):
-    """One solve; a solver crash (Clarabel panics on some badly conditioned levels) counts as
-    *not certified*, like any other failure."""
-    try:
-        r = prog.solve(solver=solver, raise_on_failure=False)
-    except (KeyboardInterrupt, SystemExit):
-        raise
-    except BaseException as exc:  # noqa: BLE001 - pyo3 PanicException derives from BaseException
-        return None, f"solver crash: {type(exc).__name__}"
+    """One solve; any failure (including a solver crash, which the engine reports as an
+    ``error`` status) counts as *not certified*."""
+    r = prog.solve(solver=solver, raise_on_failure=False)
     return (r if r.success else None), r.solver_status
 
 
@@ -734,6 +729,7 @@ def torque_certificate(spec, model, W, Kv, Kw, parts, margin, status, discs, log
     """Assemble a ``torque_region`` :class:`~sosdesign.certificates.Certificate`."""
     from sosdesign import __version__
     from sosdesign.certificates import Certificate
+    from sosdesign.certificates.format import sos_constraint_arrays
 
     arrays: dict = {}
     for key, p in (("W", W), ("Kv", Kv), ("Kw", Kw)):
@@ -742,15 +738,8 @@ def torque_certificate(spec, model, W, Kv, Kw, parts, margin, status, discs, log
         arrays[f"{key}.coefs"] = np.array(q.coefs, dtype=np.float64)
     constraints = []
     for name, typ, recipe in REQUIRED_CONSTRAINTS:
-        p = parts[name]
-        refs = {"basis": f"{name}.basis", "gram": f"{name}.gram"}
-        arrays[f"{name}.basis"] = p["basis"]
-        arrays[f"{name}.gram"] = p["gram"]
-        for role, (B, S) in p["sos"].items():
-            arrays[f"{name}.{role}.basis"] = B
-            arrays[f"{name}.{role}.gram"] = S
-            refs[f"{role}.basis"] = f"{name}.{role}.basis"
-            refs[f"{role}.gram"] = f"{name}.{role}.gram"
+        part_arrays, refs = sos_constraint_arrays(name, parts[name])
+        arrays.update(part_arrays)
         params = {}
         if recipe == "torque.limit":
             _, which, side = name.split(".")

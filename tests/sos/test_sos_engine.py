@@ -237,3 +237,21 @@ def test_elimination_keeps_a_level_bisection_parametric():
         out = bisect_parameter(problem.program, problem.handles["gamma"], 0.0, 5.0, iterations=15)
         levels.append(out.level)
     assert levels[0] == levels[1]
+
+
+def test_a_crashing_solver_is_a_solver_error_not_an_answer(monkeypatch):
+    import clarabel
+
+    class PanicException(BaseException):  # what pyo3 raises for a Rust panic
+        pass
+
+    def panics(*args, **kwargs):
+        raise PanicException("attempt to subtract with overflow")
+
+    monkeypatch.setattr(clarabel, "DefaultSolver", panics)
+    problem = canonical.univariate_minimum()
+    result = problem.program.solve(raise_on_failure=False)
+    assert not result.success and result.status == "error"
+    assert result.solver_status.startswith("panic")
+    with pytest.raises(SolverError, match="panic"):
+        problem.program.solve()
