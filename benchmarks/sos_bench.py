@@ -9,9 +9,9 @@ Status is the solver's own word (``AlmostSolved`` is shown as such).
 Each row is run ``--repeat`` times (rows over 5 s once), round robin over the
 rows, and the fastest run is shown, as ``timeit`` does: other load on the
 machine only ever adds time.
-Rows marked ``elim`` turn on the elimination of private Gram entries
-(``SOSProgram(eliminate=True)``, :mod:`sosdesign.sos.eliminate`); the others
-use the defaults.
+Rows marked ``elim all`` eliminate every private Gram entry
+(``SOSProgram(eliminate="all")``, :mod:`sosdesign.sos.eliminate`); the others
+use the defaults (``eliminate="singletons"``: only entries fixed to a constant).
 """
 
 from __future__ import annotations
@@ -24,23 +24,26 @@ from sosdesign.sos.bisect import bisect_parameter
 
 
 def _tag(eliminate):
-    return ", elim" if eliminate else ""
+    return "" if eliminate is None else f", elim {eliminate}"
 
 
-def rosenbrock_row(n, basis, solver, eliminate=False):
+def rosenbrock_row(n, basis, solver, eliminate=None):
     t0 = time.perf_counter()
     problem = canonical.rosenbrock_lower_bound(n, basis=basis)
-    problem.program.eliminate = eliminate
+    if eliminate is not None:
+        problem.program.eliminate = eliminate
     res = problem.program.solve(solver, raise_on_failure=False)
     total = time.perf_counter() - t0
     return (f"Rosenbrock n={n} ({basis}{_tag(eliminate)})", total, res.solve_time,
             res.objective, res.solver_status, problem.program.stats()["largest_psd"])
 
 
-def random_row(n, solver, eliminate=False):
+def random_row(n, solver, eliminate=None):
     t0 = time.perf_counter()
     p = canonical.random_sos_polynomial(n, squares=5, degree=3, seed=0)
-    prog = SOSProgram(p.vars, name=f"random{n}", eliminate=eliminate)
+    prog = SOSProgram(p.vars, name=f"random{n}")
+    if eliminate is not None:
+        prog.eliminate = eliminate
     prog.add_sos(p)
     res = prog.solve(solver, raise_on_failure=False)
     total = time.perf_counter() - t0
@@ -48,10 +51,11 @@ def random_row(n, solver, eliminate=False):
             res.solver_status, prog.stats()["largest_psd"])
 
 
-def vdp_row(solver, eliminate=False):
+def vdp_row(solver, eliminate=None):
     t0 = time.perf_counter()
     problem = canonical.van_der_pol_roa(multiplier_half_degree=1, reference=False)
-    problem.program.eliminate = eliminate
+    if eliminate is not None:
+        problem.program.eliminate = eliminate
     out = bisect_parameter(problem.program, problem.handles["gamma"], 0.0, 5.0, iterations=15,
                            solver=solver)
     total = time.perf_counter() - t0
@@ -68,12 +72,12 @@ def main():
     args = ap.parse_args()
 
     specs = [(rosenbrock_row, (n, "newton", args.solver)) for n in (4, 6, 8)]
-    specs += [(rosenbrock_row, (n, "newton", args.solver, True)) for n in (4, 6, 8)]
+    specs += [(rosenbrock_row, (n, "newton", args.solver, "all")) for n in (4, 6, 8)]
     specs += [(rosenbrock_row, (n, "full", args.solver)) for n in (4, 6, 8)]
-    specs += [(random_row, (4, args.solver, e)) for e in (False, True)]
+    specs += [(random_row, (4, args.solver, e)) for e in (None, "all")]
     if not args.quick:
-        specs += [(random_row, (6, args.solver, e)) for e in (False, True)]
-    specs += [(vdp_row, (args.solver, e)) for e in (False, True)]
+        specs += [(random_row, (6, args.solver, e)) for e in (None, "all")]
+    specs += [(vdp_row, (args.solver, e)) for e in (None, "all")]
 
     # Warm-up: first solver call pays for loading the extension.
     canonical.univariate_minimum().program.solve(args.solver)

@@ -282,9 +282,9 @@ def compile_program(program) -> CompiledProgram:
     b_full = _AffineSparse(b_t.rows, b_t.cols, b_t.pars, b_t.vals, (row, 1), npar)
     shape = (row, n)
     elimination = None
-    if program.eliminate and zrows:
+    if program.eliminate != "none" and zrows:
         A_t, b_t, c_t, o_t, shape, z2, elimination = eliminate(A_t, b_t, c_t, o_t, zrows,
-                                                               shape, npar)
+                                                               shape, npar, program.eliminate)
         cones = ([Cone("zero", z2)] if z2 else []) + cones[1:]
     A = _AffineSparse(A_t.rows, A_t.cols, A_t.pars, A_t.vals, shape, npar)
     b = _AffineSparse(b_t.rows, b_t.cols, b_t.pars, b_t.vals, (shape[0], 1), npar)

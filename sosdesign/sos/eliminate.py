@@ -36,6 +36,15 @@ Pivot rules:
 * one variable always remains, so the solver (not this code) decides
   feasibility.
 
+Two modes.  ``"singletons"`` (the :class:`~sosdesign.sos.program.SOSProgram`
+default) removes only rows with a single entry: Gram entries whose monomial
+no other pair produces are fixed to a constant (usually zero), nothing is
+filled in and the rest of the problem is untouched (Rosenbrock n=4: 26 of 67
+variables, Clarabel 17 iterations either way, ~30 % less solver time).
+``"all"`` removes every eligible row (Rosenbrock n=4: 46), which can change
+Clarabel's path on degenerate programs (measured: the leader K-step SDPs end
+``AlmostSolved`` instead of ``Solved``), so it is opt-in.
+
 ``apply`` is :func:`eliminate`, ``invert`` is :meth:`Elimination.invert`,
 as in cvxpy's reductions.
 """
@@ -133,7 +142,7 @@ def _join(k_left: np.ndarray, k_right: np.ndarray, nk: int) -> tuple[np.ndarray,
     return li, rj
 
 
-def _select_pivots(A: Triplets, zrows: int, ncols: int, c: Triplets):
+def _select_pivots(A: Triplets, zrows: int, ncols: int, c: Triplets, mode: str = "all"):
     """``(rows, cols, values)`` of the pivots (at most one per equality row)."""
     const = A.pars == NONE
     bad_cols = np.zeros(ncols, dtype=bool)
@@ -156,6 +165,8 @@ def _select_pivots(A: Triplets, zrows: int, ncols: int, c: Triplets):
     np.maximum.at(rowmax, zrow, np.abs(zval))
     ok = (count[zcol] == 1) & ~bad_cols[zcol] & ~bad_rows[zrow]
     ok &= np.abs(zval) >= PIVOT_RATIO * rowmax[zrow]
+    if mode == "singletons":  # rows that fix one entry to a constant: no fill-in at all
+        ok &= np.bincount(zrow, minlength=zrows)[zrow] == 1
     zrow, zcol, zval = zrow[ok], zcol[ok], zval[ok]
     # Per row: the largest |value|, ties to the lowest column.
     order = np.lexsort((zcol, -np.abs(zval), zrow))
@@ -166,8 +177,11 @@ def _select_pivots(A: Triplets, zrows: int, ncols: int, c: Triplets):
 
 
 def eliminate(A: Triplets, b: Triplets, c: Triplets, offset: Triplets, zrows: int,
-              shape: tuple[int, int], npar: int):
+              shape: tuple[int, int], npar: int, mode: str = "all"):
     """Apply the reduction to conic triplets (see module docstring).
+
+    ``mode`` is ``"all"`` (every eligible row) or ``"singletons"`` (only rows with
+    a single entry, which fix that entry to a constant).
 
     ``A`` has shape ``shape`` (rows: the zero cone first, ``zrows`` of them);
     ``b`` is a column (its ``cols`` are 0), ``c`` a column over the variables and
@@ -175,7 +189,9 @@ def eliminate(A: Triplets, b: Triplets, c: Triplets, offset: Triplets, zrows: in
     of the reduced problem.
     """
     nrows, ncols = shape
-    prow, pcol, pval = _select_pivots(A, zrows, ncols, c)
+    if mode not in ("all", "singletons"):
+        raise ValueError(f"elimination mode must be 'all' or 'singletons', got {mode!r}")
+    prow, pcol, pval = _select_pivots(A, zrows, ncols, c, mode)
     if prow.shape[0] == ncols:  # keep one variable: the solver, not this code, decides feasibility
         prow, pcol, pval = prow[:-1], pcol[:-1], pval[:-1]
     npiv = prow.shape[0]

@@ -178,22 +178,24 @@ class SOSProgram:
         Names of the polynomial variables (more may appear through expressions).
     name : str
         Used in messages and certificates.
-    eliminate : bool
-        Let the compiler remove every coefficient-matching row that fixes a
-        private Gram entry (:mod:`sosdesign.sos.eliminate`): the solver sees a
-        smaller problem (Rosenbrock n=4: 21 instead of 67 variables, about 25 %
-        less solver time) and bounds come out as accurate or more (a bound of a
-        polynomial with coefficients of 1e6: 1e-8 off instead of 5e-7).  Off by
-        default because on some degenerate programs Clarabel converges worse
-        in the reduced form (measured: the leader-region K-step SDPs end
-        ``AlmostSolved`` where the full form ends ``Solved``); turn it on for
-        bound and feasibility problems and compare.
+    eliminate : {"singletons", "all", "none"} or bool
+        Which coefficient-matching rows the compiler removes by solving them
+        for a Gram entry no other equality contains
+        (:mod:`sosdesign.sos.eliminate`).  ``"singletons"`` (default): only rows
+        with one entry, i.e. entries fixed to a constant -- no fill-in, the
+        rest of the problem unchanged, fewer variables (Rosenbrock n=4: 41
+        instead of 67; ~30 % less solver time).  ``"all"`` (or ``True``): every
+        such row (Rosenbrock n=4: 21 variables); bounds come out as accurate or
+        more, but on some degenerate programs Clarabel converges worse in the
+        reduced form (measured: the leader-region K-step SDPs end
+        ``AlmostSolved`` where the full form ends ``Solved``), so it is opt-in.
+        ``"none"`` (or ``False``): the full form.
     """
 
     def __init__(self, indeterminates: Sequence[str] = (), name: str = "sos",
-                 eliminate: bool = False):
+                 eliminate: str | bool = "singletons"):
         self.name = name
-        self._eliminate = bool(eliminate)
+        self._eliminate = _elimination_mode(eliminate)
         self.indeterminates: tuple[str, ...] = tuple(indeterminates)
         self.ncols = 0
         self.column_names: list[tuple[str, int]] = []  # (group name, count)
@@ -210,13 +212,13 @@ class SOSProgram:
         self._compiled = None
 
     @property
-    def eliminate(self) -> bool:
-        """Whether the compiler eliminates private Gram entries (see the class docstring)."""
+    def eliminate(self) -> str:
+        """Which rows the compiler eliminates: ``"singletons"``, ``"all"`` or ``"none"``."""
         return self._eliminate
 
     @eliminate.setter
-    def eliminate(self, value: bool) -> None:
-        self._eliminate = bool(value)
+    def eliminate(self, value: str | bool) -> None:
+        self._eliminate = _elimination_mode(value)
         self._compiled = None
 
     # ------------------------------------------------------------------ bookkeeping
@@ -511,6 +513,16 @@ class SOSProgram:
     def stats(self) -> dict:
         """Sizes of the compiled problem (Gram block sizes, rows, coefficient range)."""
         return self.compile().stats()
+
+
+def _elimination_mode(value) -> str:
+    if value is True:
+        return "all"
+    if value is False or value is None:
+        return "none"
+    if value in ("singletons", "all", "none"):
+        return value
+    raise InputError(f"eliminate: expected 'singletons', 'all', 'none' or a bool, got {value!r}")
 
 
 def _per_constraint(value, n: int, what: str) -> list:
