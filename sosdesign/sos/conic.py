@@ -101,7 +101,8 @@ class _AffineSparse:
 class CompiledProgram:
     """The conic form of an SOS program, reusable across parameter values."""
 
-    def __init__(self, program, A, b, c, offset, cones, build_time):
+    def __init__(self, program, A, b, c, offset, cones, build_time, elimination=None,
+                 b_full=None):
         self.program = program
         self._A = A
         self._b = b
@@ -110,8 +111,8 @@ class CompiledProgram:
         self.cones = cones
         self.build_time = build_time
         self.n = program.ncols
-        self.elimination = None  # set by compile_program when rows were eliminated
-        self._b_full = b
+        self.elimination = elimination  # how to recover eliminated variables (or None)
+        self._b_full = b if b_full is None else b_full  # right-hand side before elimination
 
     def data(self, theta: np.ndarray) -> ConicData:
         """Conic data at parameter values ``theta``."""
@@ -290,8 +291,5 @@ def compile_program(program) -> CompiledProgram:
     b = _AffineSparse(b_t.rows, b_t.cols, b_t.pars, b_t.vals, (shape[0], 1), npar)
     c = _AffineSparse(c_t.rows, c_t.cols, c_t.pars, c_t.vals, (shape[1], 1), npar)
     off = _AffineSparse(o_t.rows, o_t.cols, o_t.pars, o_t.vals, (1, 1), npar)
-    compiled = CompiledProgram(program, A, b, c, off, cones, 0.0)
-    compiled.elimination = elimination
-    compiled._b_full = b_full
-    compiled.build_time = time.perf_counter() - t0
-    return compiled
+    return CompiledProgram(program, A, b, c, off, cones, time.perf_counter() - t0,
+                           elimination, b_full)
