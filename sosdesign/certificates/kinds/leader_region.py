@@ -704,6 +704,37 @@ def _poly_arrays(cert, prefix: str, vars: Sequence[str]) -> FPoly:
     return FPoly.from_arrays(vars, exps, coefs)
 
 
+def sos_constraint_rows(cert, parts, recipes: Mapping) -> list:
+    """One ``sos NAME`` row per stored constraint: rebuild its polynomial exactly and prove it.
+
+    ``recipes`` maps a constraint's ``recipe`` to ``(build, vars)``: ``build(parts,
+    cert, con, worst)`` returns the exact polynomial the constraint's Gram matrix
+    must represent (from the model and the stored ``V``/``W``, ``K`` and
+    multipliers; it appends the proved minimum eigenvalue of each multiplier it
+    checks to ``worst``), ``vars`` its indeterminates.  The check never reads a
+    stored residual or result polynomial.
+    """
+    rows = []
+    for con in cert.constraints:
+        name, recipe = con["name"], con["recipe"]
+        if recipe not in recipes:
+            rows.append(CheckRow(f"sos {name}", False, None, f"unknown recipe {recipe!r}"))
+            continue
+        build, vars = recipes[recipe]
+        worst: list = []
+        try:
+            E = build(parts, cert, con, worst)
+            basis, gram = _gram_pair(cert, con, "", vars)
+        except (CertificateError, KeyError, IndexError, TypeError, ValueError) as exc:
+            rows.append(CheckRow(f"sos {name}", False, None, f"cannot rebuild: {exc}"))
+            continue
+        proved, margin, why = exact_sos_check(E, basis, gram)
+        if proved and worst:
+            why += f"; {len(worst)} multiplier(s) PSD (min eig >= {min(worst):.2g})"
+        rows.append(CheckRow(f"sos {name}", proved, margin if proved else None, why))
+    return rows
+
+
 def _gram_pair(cert, con, role: str, vars: Sequence[str]):
     """``(basis, gram)`` of a role of a constraint (``role`` = "" for the main Gram)."""
     pre = f"{role}." if role else ""
@@ -915,23 +946,7 @@ class LeaderRegionKind(KindBase):
         ok, margin, why = model_check(parts.model)
         rows.append(CheckRow("model: exact ZOH map", ok, None, why, "integrity"))
         rows.append(self._world_row(cert, parts))
-        for con in cert.constraints:
-            name, recipe = con["name"], con["recipe"]
-            if recipe not in _RECIPES:
-                rows.append(CheckRow(f"sos {name}", False, None, f"unknown recipe {recipe!r}"))
-                continue
-            build, vars = _RECIPES[recipe]
-            worst: list = []
-            try:
-                E = build(parts, cert, con, worst)
-                basis, gram = _gram_pair(cert, con, "", vars)
-            except (CertificateError, KeyError, IndexError, TypeError, ValueError) as exc:
-                rows.append(CheckRow(f"sos {name}", False, None, f"cannot rebuild: {exc}"))
-                continue
-            proved, margin, why = exact_sos_check(E, basis, gram)
-            if proved and worst:
-                why += f"; {len(worst)} multiplier(s) PSD (min eig >= {min(worst):.2g})"
-            rows.append(CheckRow(f"sos {name}", proved, margin if proved else None, why))
+        rows.extend(sos_constraint_rows(cert, parts, _RECIPES))
         return rows
 
     @staticmethod

@@ -94,7 +94,7 @@ import numpy as np
 from sosdesign.errors import CertificateError
 
 from . import CheckRow, KindBase
-from .leader_region import FPoly, _gram_pair, _multiplier, _poly_arrays, exact, exact_sos_check
+from .leader_region import FPoly, _multiplier, _poly_arrays, exact, sos_constraint_rows
 
 __all__ = ["KIND", "TorqueRegionKind", "TorqueModel", "REQUIRED_CONSTRAINTS", "VARS", "STATE",
            "REMAINDERS", "LIMITS", "torque_plant_step", "epsilon_upper", "limit_name",
@@ -529,23 +529,7 @@ class TorqueRegionKind(KindBase):
         rows.append(CheckRow("torque limits", tb <= tmax, float(1 - tb / tmax),
                              f"|T_L|, |T_R| <= {float(tb):.3g} N m <= T_max = {mdl.torque_max:g} "
                              "whenever the certified speed / turn-rate limits hold (exact)"))
-        for con in cert.constraints:
-            name, recipe = con["name"], con["recipe"]
-            if recipe not in _RECIPES:
-                rows.append(CheckRow(f"sos {name}", False, None, f"unknown recipe {recipe!r}"))
-                continue
-            build, vars = _RECIPES[recipe]
-            worst: list = []
-            try:
-                E = build(parts, cert, con, worst)
-                basis, gram = _gram_pair(cert, con, "", vars)
-            except (CertificateError, KeyError, IndexError, TypeError, ValueError) as exc:
-                rows.append(CheckRow(f"sos {name}", False, None, f"cannot rebuild: {exc}"))
-                continue
-            proved, margin, why = exact_sos_check(E, basis, gram)
-            if proved and worst:
-                why += f"; {len(worst)} multiplier(s) PSD (min eig >= {min(worst):.2g})"
-            rows.append(CheckRow(f"sos {name}", proved, margin if proved else None, why))
+        rows.extend(sos_constraint_rows(cert, parts, _RECIPES))
         k = mdl.constants()
         for label, rho, s, c in (("lookahead", parts.rho_h, parts.s_h, Fraction(0)),
                                  ("centre", parts.rho_c, parts.s_c, k["dt"])):
