@@ -21,8 +21,8 @@ from collections.abc import Mapping
 
 import numpy as np
 
-__all__ = ["arrays_hash", "canonical_json", "document_hash", "plain_json", "update_array",
-           "update_arrays"]
+__all__ = ["arrays_hash", "canonical_json", "document_hash", "log_json", "plain_json",
+           "update_array", "update_arrays"]
 
 
 def plain_json(obj, where: str, error: type[Exception]):
@@ -52,6 +52,21 @@ def plain_json(obj, where: str, error: type[Exception]):
             raise error(f"{where}: non-finite number {f} cannot be stored")
         return f
     raise error(f"{where}: value of type {type(obj).__name__} cannot be stored in JSON")
+
+
+def log_json(obj):
+    """A lenient JSON copy for logs and provenance: numpy scalars become Python
+    numbers, tuples lists, and non-finite floats ``None`` (a log records what
+    happened, e.g. an ``inf`` level of a failed step, instead of refusing it)."""
+    if isinstance(obj, dict):
+        return {k: log_json(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [log_json(v) for v in obj]
+    if isinstance(obj, (np.floating, float)):
+        return float(obj) if math.isfinite(float(obj)) else None
+    if isinstance(obj, np.integer):
+        return int(obj)
+    return obj
 
 
 def canonical_json(doc) -> bytes:

@@ -67,6 +67,7 @@ from dataclasses import asdict, dataclass, field, replace
 import numpy as np
 
 from sosdesign.errors import CheckFailedError, InfeasibleError, InputError
+from sosdesign.hashing import log_json
 from sosdesign.poly.basis import monomials_up_to
 from sosdesign.poly.polynomial import Polynomial
 from sosdesign.sos.bisect import bisect_parameter
@@ -819,15 +820,7 @@ def leader_certificate(spec, model, W, Kv, Kw, parts, *, footprint_radius, inscr
 
 
 def _jsonable(x):
-    if isinstance(x, dict):
-        return {k: _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, (np.floating, float)):
-        return float(x) if math.isfinite(float(x)) else None
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    return x
+    return log_json(x)
 
 
 # ----------------------------------------------------------------------------------

@@ -119,6 +119,7 @@ from sosdesign.certificates.kinds.torque_region import (
 )
 from sosdesign.certificates.kinds.torque_region import torque_plant_step as _plant_step
 from sosdesign.errors import CheckFailedError, InfeasibleError, InputError
+from sosdesign.hashing import log_json
 from sosdesign.models.parameters import ELISA3, Elisa3Params
 from sosdesign.poly.basis import monomials_up_to
 from sosdesign.poly.polynomial import Polynomial
@@ -795,15 +796,7 @@ def torque_certificate(spec, model, W, Kv, Kw, parts, margin, status, discs, log
 
 
 def _jsonable(x):
-    if isinstance(x, dict):
-        return {k: _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, (np.floating, float)):
-        return float(x) if math.isfinite(float(x)) else None
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    return x
+    return log_json(x)
 
 
 # ----------------------------------------------------------------------------------
