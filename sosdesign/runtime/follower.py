@@ -370,6 +370,33 @@ def plan_team(scenario, config: FollowerConfig | None = None,
     return TeamPlan(plans, level_of, names, r_ring, final_slot_angles(sizes), radii, spacing)
 
 
+def in_arc(psi: float, arc: tuple[float, float]) -> float:
+    """The angle ``psi + 2 pi k`` in (or nearest to) the unwrapped arc ``(a, b)``."""
+    a, b = arc
+    best, dbest = psi, math.inf
+    for k in (-1, 0, 1, 2):
+        c = float(_wrap(psi)) + 2 * math.pi * k
+        d = 0.0 if a <= c <= b else min(abs(c - a), abs(c - b))
+        if d < dbest - 1e-12:
+            best, dbest = c, d
+    return best
+
+
+def ring_start_angle(psi: float, goal: float, arc: tuple[float, float]) -> float:
+    """Where an agent at bearing ``psi`` starts its polar path to the slot at ``goal``.
+
+    Both in the approach frame.  On a partly blocked ring the path stays in the
+    free arc (``in_arc``: it never crosses the blocked part).  On a free circle
+    the start is taken on the slot's side of the cut, i.e. the short way round:
+    an agent pushed past the far side (where the first swarm's slots are) comes
+    back instead of going round again (measured: in ``ten_robots`` one agent
+    circled the target for 200 s and ended 0.32 m out).
+    """
+    if arc[1] - arc[0] >= 2 * math.pi - 1e-9:
+        return goal + math.remainder(psi - goal, 2 * math.pi)
+    return in_arc(psi, arc)
+
+
 def final_layout(team: TeamPlan, centre, alpha: float, free_set, margin: float
                  ) -> tuple[dict[int, tuple[float, ...]], tuple[float, float]]:
     """Final slots (angles relative to ``alpha``) per swarm, on the free arcs of the rings.
@@ -1014,7 +1041,10 @@ class FollowerAgent:
         goal_psi = self.slot
         d = x[:2] - T
         rho0 = float(np.hypot(d[0], d[1]))
-        psi0 = self._in_arc(math.atan2(d[1], d[0]) - alpha) if rho0 > 1e-9 else goal_psi
+        if rho0 <= 1e-9:
+            psi0 = goal_psi
+        else:
+            psi0 = ring_start_angle(math.atan2(d[1], d[0]) - alpha, goal_psi, self.slot_arc)
         S = self.chain.ahead[Apos[-1]].polygon
         slot_xy = T + R * np.array([math.cos(alpha + goal_psi), math.sin(alpha + goal_psi)])
         slot_xy = _project(S.H, S.g - 2 * self.margin, slot_xy)
@@ -1034,14 +1064,7 @@ class FollowerAgent:
 
     def _in_arc(self, psi: float) -> float:
         """The angle ``psi + 2 pi k`` in (or nearest to) the final layout's free arc."""
-        a, b = self.slot_arc
-        best, dbest = psi, math.inf
-        for k in (-1, 0, 1, 2):
-            c = float(_wrap(psi)) + 2 * math.pi * k
-            d = 0.0 if a <= c <= b else min(abs(c - a), abs(c - b))
-            if d < dbest - 1e-12:
-                best, dbest = c, d
-        return best
+        return in_arc(psi, self.slot_arc)
 
     def _gate_reference(self, x, goal, Apos):
         ahead = self.chain.ahead

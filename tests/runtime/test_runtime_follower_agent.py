@@ -15,7 +15,9 @@ from sosdesign.runtime.follower import (
     _project,
     _rollout,
     final_slot_angles,
+    in_arc,
     plan_team,
+    ring_start_angle,
     rk4_reference,
 )
 from sosdesign.runtime.follower_chain import ChainLink
@@ -76,6 +78,21 @@ def test_final_slots_put_the_first_swarm_far_from_the_approach():
     allang = sorted(a for v in s.values() for a in v)
     gaps = np.diff(allang + [allang[0] + 2 * math.pi])
     np.testing.assert_allclose(gaps, 2 * math.pi / 5)
+
+
+def test_an_agent_pushed_past_the_far_side_goes_back_the_short_way():
+    free = (-math.pi, math.pi)
+    slot = math.radians(175)  # a first-swarm slot near the far side
+    pushed = math.radians(-170)  # 15 degrees past it, across the cut at +-180
+    start = ring_start_angle(pushed, slot, free)
+    assert math.isclose(start - slot, math.radians(15), abs_tol=1e-12)  # not 345 degrees
+    # before the cut nothing changes
+    assert math.isclose(ring_start_angle(math.radians(100), slot, free), math.radians(100))
+    # on a partly blocked ring the path stays in the free arc, whatever is shorter
+    arc = (math.radians(-120), math.radians(120))
+    assert math.isclose(ring_start_angle(math.radians(-100), math.radians(110), arc),
+                        math.radians(-100))
+    assert in_arc(math.radians(-100), arc) == ring_start_angle(math.radians(-100), 0.0, arc)
 
 
 def test_rollout_and_projection_helpers():
