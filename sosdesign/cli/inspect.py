@@ -2,8 +2,12 @@
 
 Leader regions: slices of ``Xi`` in the position plane (robot centres) for
 several headings, the certified footprint and inscribed disc, and the inputs
-over the region against their limits.  Terminal sets: the ellipsoid's
-projections and the inputs on its boundary against their bounds.
+over the region against their limits.  Torque-model regions: slices of ``Xi``
+at rest (``v = ω = 0``) in the plane of robot centres for several headings,
+the certified centre disc, and the speed / turn-rate targets and wheel
+torques over sampled states of ``Xi`` against their limits.  Terminal sets:
+the ellipsoid's projections and the inputs on its boundary against their
+bounds.
 """
 
 from __future__ import annotations
@@ -30,6 +34,8 @@ def run_inspect(path: str, plot: str | None, trust: bool) -> int:
     matplotlib.use("Agg")
     if cert.kind == "leader_region":
         fig = _leader_figure(cert)
+    elif cert.kind == "torque_region":
+        fig = _torque_figure(cert)
     elif cert.kind == "terminal_set":
         fig = _terminal_figure(cert)
     else:
@@ -81,6 +87,55 @@ def _leader_figure(cert):
             a.axvline(s, color="#c0392b", lw=1.5)
         a.set_xlabel(name)
         a.set_title(f"{name.split()[0]} over Xi (limit +-{lim:g})")
+    fig.tight_layout()
+    return fig
+
+
+def _torque_figure(cert):
+    import matplotlib.pyplot as plt
+
+    from ..certificates.kinds.torque_region import TorqueParts, sample_ellipsoid
+
+    parts = TorqueParts(cert)
+    mdl = parts.model
+    P = np.array([[float(x) for x in row] for row in parts.P])
+    R = 1.3 * (mdl.length_unit / np.sqrt(np.linalg.eigvalsh(P[:2, :2]).min()) + mdl.d)
+    g = np.linspace(-R, R, 241)
+    X, Y = np.meshgrid(g, g)
+    fig, axes = plt.subplots(1, 4, figsize=(19, 4.8))
+    ax = axes[0]
+    headings = np.linspace(0, 2 * np.pi, 8, endpoint=False)
+    colors = plt.cm.viridis(np.linspace(0, 1, len(headings)))
+    for th, col in zip(headings, colors):
+        x = np.stack([X, Y, np.zeros_like(X), np.full_like(X, th), np.zeros_like(X)], axis=-1)
+        z = mdl.body_state(x)
+        W = np.einsum("...i,ij,...j->...", z, P, z)
+        ax.contour(X, Y, W, levels=[1.0], colors=[col], linewidths=1)
+        ax.plot([], [], color=col, label=f"theta = {np.degrees(th):.0f} deg")
+    t = np.linspace(0, 2 * np.pi, 200)
+    ax.plot(parts.rho_c * np.cos(t), parts.rho_c * np.sin(t), "r-", lw=1.2,
+            label="centre disc (at rest, all headings)")
+    ax.set_aspect("equal")
+    ax.set_xlabel("px - xi_x [m]")
+    ax.set_ylabel("py - xi_y [m]")
+    ax.set_title(f"{cert.name}: slices of Xi at rest")
+    ax.legend(fontsize=7, loc="upper right")
+    rng = np.random.default_rng(0)
+    z = sample_ellipsoid(P, 20_000, rng)
+    theta = rng.uniform(-np.pi, np.pi, z.shape[0])
+    x = mdl.world_state(z, theta)
+    Kv = parts.Kv.to_polynomial().with_vars(("a", "b", "v", "w"))
+    Kw = parts.Kw.to_polynomial().with_vars(("a", "b", "v", "w"))
+    vss, wplus = mdl.v_max * Kv(z), mdl.omega_max * Kw(z)
+    T = mdl.torques(x, vss, wplus)
+    panels = [("v_ss [m/s]", vss, mdl.v_max), ("omega+ [rad/s]", wplus, mdl.omega_max),
+              ("T_L, T_R [N m]", T.ravel(), mdl.torque_max)]
+    for a, (name, values, lim) in zip(axes[1:], panels):
+        a.hist(values, bins=60, color="#7a9cc6")
+        for sgn in (-lim, lim):
+            a.axvline(sgn, color="#c0392b", lw=1.5)
+        a.set_xlabel(name)
+        a.set_title(f"{name.rsplit(' [', 1)[0]} over Xi (limit +-{lim:g})")
     fig.tight_layout()
     return fig
 

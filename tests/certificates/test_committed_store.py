@@ -63,3 +63,10 @@ def test_inspect_plots_a_committed_leader_region(tmp_path):
     out = run("inspect", str(STORE / "leader_d040_l090.json"), "--plot", str(png))
     assert out.returncode == 0, out.stderr
     assert png.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_inspect_plots_the_committed_torque_region_with_its_limits(tmp_path):
+    png = tmp_path / "torque.png"
+    out = run("inspect", str(STORE / "torque_d040_l095.json"), "--plot", str(png))
+    assert out.returncode == 0, out.stderr
+    assert png.read_bytes()[:4] == b"\x89PNG"
