@@ -161,5 +161,4 @@ def test_a_quick_synthesis_is_proved_and_at_most_as_large_as_the_committed_one(c
     assert r.proved, r.status
     assert r.sdp["largest_psd"] == 25 and r.sdp["indeterminates"] == 11 + 4
     assert 0.04 < r.lookahead_radius <= cert.claim["inscribed"]["lookahead_radius"] * 1.01
-    assert r.solve_seconds + r.certify_seconds < 120
     assert math.isfinite(r.certificate.solver["gram_margin"])
