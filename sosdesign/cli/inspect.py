@@ -80,15 +80,20 @@ def _leader_figure(cert):
     ax.set_title(f"{cert.name}: slices of Xi (robot centres)")
     ax.legend(fontsize=7, loc="upper right")
     u = np.concatenate(samples_u)
-    for k, (name, lim) in enumerate([("v [m/s]", region.v_max), ("omega [rad/s]", region.omega_max)]):
-        a = axes[1 + k]
-        a.hist(u[:, k], bins=60, color="#7a9cc6")
-        for s in (-lim, lim):
-            a.axvline(s, color="#c0392b", lw=1.5)
-        a.set_xlabel(name)
-        a.set_title(f"{name.split()[0]} over Xi (limit +-{lim:g})")
+    _limit_histograms(axes[1:], [("v [m/s]", u[:, 0], region.v_max),
+                                 ("omega [rad/s]", u[:, 1], region.omega_max)])
     fig.tight_layout()
     return fig
+
+
+def _limit_histograms(axes, panels) -> None:
+    """One histogram per ``(label, values, limit)`` with the limits ``±limit`` marked."""
+    for a, (name, values, lim) in zip(axes, panels):
+        a.hist(values, bins=60, color="#7a9cc6")
+        for sgn in (-lim, lim):
+            a.axvline(sgn, color="#c0392b", lw=1.5)
+        a.set_xlabel(name)
+        a.set_title(f"{name.rsplit(' [', 1)[0]} over Xi (limit +-{lim:g})")
 
 
 def _torque_figure(cert):
@@ -130,12 +135,7 @@ def _torque_figure(cert):
     T = mdl.torques(x, vss, wplus)
     panels = [("v_ss [m/s]", vss, mdl.v_max), ("omega+ [rad/s]", wplus, mdl.omega_max),
               ("T_L, T_R [N m]", T.ravel(), mdl.torque_max)]
-    for a, (name, values, lim) in zip(axes[1:], panels):
-        a.hist(values, bins=60, color="#7a9cc6")
-        for sgn in (-lim, lim):
-            a.axvline(sgn, color="#c0392b", lw=1.5)
-        a.set_xlabel(name)
-        a.set_title(f"{name.rsplit(' [', 1)[0]} over Xi (limit +-{lim:g})")
+    _limit_histograms(axes[1:], panels)
     fig.tight_layout()
     return fig
 
