@@ -1,6 +1,7 @@
 """Kinematic unicycle (1.13): ZOH arc step, Euler map, vectorisation, numpy-only stepping."""
 
-import pickle
+import concurrent.futures as cf
+import multiprocessing
 import subprocess
 import sys
 
@@ -119,12 +120,18 @@ def test_shape_errors_are_input_errors():
         m.euler_step(np.zeros(3), np.zeros(3))
 
 
-def test_model_pickles_and_keeps_working():
+def _rhs_in_worker(model, x, u):
+    return model, model.rhs(x, u)
+
+
+def test_model_travels_to_a_worker_process_and_keeps_working():
+    # what the offline process pool does with a model (it is sent by value)
     m = unicycle_model()
     m.rhs(np.zeros(3), np.ones(2))  # populate the lambdify cache
-    m2 = pickle.loads(pickle.dumps(m))
+    with cf.ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        m2, rhs = pool.submit(_rhs_in_worker, m, [0, 0, 0.3], [1, 2]).result()
     assert m2 == m
-    np.testing.assert_allclose(m2.rhs([0, 0, 0.3], [1, 2]), m.rhs([0, 0, 0.3], [1, 2]))
+    np.testing.assert_allclose(rhs, m.rhs([0, 0, 0.3], [1, 2]))
 
 
 def test_simulate_rolls_inputs():

@@ -1,6 +1,7 @@
 """Exact polynomial recasting: unicycle, dynamic model, generic terms, refusals."""
 
-import pickle
+import concurrent.futures as cf
+import multiprocessing
 
 import numpy as np
 import pytest
@@ -254,8 +255,13 @@ def test_input_errors():
         recast(["x"], ["x"], ["x"])
 
 
-def test_pickle_and_summary(uni):
+def _returned(obj):
+    return obj
+
+
+def test_recast_system_travels_to_a_worker_process_and_summarises(uni):
     uni.rhs(np.zeros(4), np.zeros(2))
-    r2 = pickle.loads(pickle.dumps(uni))
+    with cf.ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        r2 = pool.submit(_returned, uni).result()  # what the offline process pool does
     assert r2 == uni
     assert r2.summary()["back_map"] == {"px": "px", "py": "py", "theta": "atan2(s, c)"}
